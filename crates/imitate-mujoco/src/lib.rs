@@ -1,0 +1,1 @@
+//! MuJoCo environments (filled by a later issue).

@@ -1,0 +1,90 @@
+//! The library's one error type. Every fallible public function returns [`Result`].
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in the library, with enough context to fix it.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A tensor or array did not have the shape the caller promised.
+    #[error("shape mismatch in {what}: expected {expected}, got {got}")]
+    Shape {
+        what: String,
+        expected: String,
+        got: String,
+    },
+    /// A configuration value is out of its valid range.
+    #[error("invalid config value `{field}`: {reason}")]
+    Config { field: String, reason: String },
+    /// An environment name that no registry knows.
+    #[error("unknown environment `{name}` (known: {known})")]
+    UnknownEnv { name: String, known: String },
+    /// A NaN or infinity where only finite numbers make sense.
+    #[error("non-finite value in {0}")]
+    NonFinite(String),
+    /// A file on disk could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file was read but its content is not what the format promises.
+    #[error("{}: {msg}", path.display())]
+    Format { path: PathBuf, msg: String },
+    /// A demonstration or checkpoint file made for another environment.
+    #[error("{}: made for env `{found}`, but this run uses `{expected}`", path.display())]
+    EnvMismatch {
+        path: PathBuf,
+        expected: String,
+        found: String,
+    },
+    /// Refusing to destroy something the user wrote.
+    #[error("{} already exists; pass --force to overwrite it", .0.display())]
+    Exists(PathBuf),
+}
+
+/// Shorthand used throughout the crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+    pub(crate) fn format(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {
+        Error::Format {
+            path: path.into(),
+            msg: msg.into(),
+        }
+    }
+    pub(crate) fn config(field: &str, reason: impl Into<String>) -> Self {
+        Error::Config {
+            field: field.to_string(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Checks that `got == expected` elements, naming `what` on failure.
+pub(crate) fn check_len(what: &str, got: usize, expected: usize) -> Result<()> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(Error::Shape {
+            what: what.to_string(),
+            expected: expected.to_string(),
+            got: got.to_string(),
+        })
+    }
+}
+
+/// Checks that every value is finite, naming `what` on failure.
+pub(crate) fn check_finite(what: &str, xs: &[f32]) -> Result<()> {
+    if xs.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::NonFinite(what.to_string()))
+    }
+}

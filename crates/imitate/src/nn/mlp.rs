@@ -1,0 +1,454 @@
+//! A dense, batched multi-layer perceptron with hand-written backward pass.
+//!
+//! Parameters live in one flat `Vec<f32>` so that an optimiser, gradient
+//! clipping and serialisation see a single slice. Layer `l` stores its weight
+//! as `[fan_in, fan_out]` row-major followed by its bias `[fan_out]`, so that
+//! `y = x · W + b` for a row-major batch `x: [batch, fan_in]`.
+//!
+//! The forward pass records each layer's output in an [`MlpCache`]; buffers only
+//! grow, so after the first call at a given batch size no allocation happens.
+
+use serde::{Deserialize, Serialize};
+
+use super::activation::Activation;
+use super::linalg::{matmul, matmul_nt, matmul_tn};
+use crate::error::{check_len, Error, Result};
+use crate::rng::{normal, uniform, Rng};
+
+/// How the weights are initialised (biases start at zero).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Init {
+    /// Orthogonal matrices scaled by a gain (the usual choice for PPO nets).
+    Orthogonal {
+        /// Gain of the hidden layers (sqrt(2) is standard for tanh/relu PPO nets).
+        hidden_gain: f32,
+        /// Gain of the last layer (0.01 for a policy mean, 1.0 for a value).
+        output_gain: f32,
+    },
+    /// U(-1/sqrt(fan_in), 1/sqrt(fan_in)), PyTorch's `nn.Linear` default.
+    Uniform,
+}
+
+impl Default for Init {
+    fn default() -> Self {
+        Init::Orthogonal {
+            hidden_gain: std::f32::consts::SQRT_2,
+            output_gain: 1.0,
+        }
+    }
+}
+
+/// Describes an MLP; building it with [`Mlp::new`] draws the weights.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MlpConfig {
+    /// Widths from input to output, e.g. `[obs_dim, 64, 64, act_dim]`.
+    pub sizes: Vec<usize>,
+    /// Non-linearity after every hidden layer.
+    pub hidden: Activation,
+    /// Non-linearity after the last layer (usually identity).
+    pub output: Activation,
+    /// Weight initialisation.
+    pub init: Init,
+}
+
+impl MlpConfig {
+    /// Input -> hidden... -> output with identity output and default init.
+    pub fn new(input: usize, hidden: &[usize], output: usize, act: Activation) -> Self {
+        let mut sizes = vec![input];
+        sizes.extend_from_slice(hidden);
+        sizes.push(output);
+        MlpConfig {
+            sizes,
+            hidden: act,
+            output: Activation::Identity,
+            init: Init::default(),
+        }
+    }
+    /// The same config with another init.
+    pub fn with_init(mut self, init: Init) -> Self {
+        self.init = init;
+        self
+    }
+    /// The same config with another output activation.
+    pub fn with_output(mut self, act: Activation) -> Self {
+        self.output = act;
+        self
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Layer {
+    fan_in: usize,
+    fan_out: usize,
+    /// Offset of the weight `[fan_in, fan_out]` in `params`.
+    w: usize,
+    /// Offset of the bias `[fan_out]` in `params`.
+    b: usize,
+}
+
+/// A multi-layer perceptron.
+#[derive(Clone, Debug)]
+pub struct Mlp {
+    config: MlpConfig,
+    layers: Vec<Layer>,
+    /// All weights and biases, layer after layer.
+    pub params: Vec<f32>,
+}
+
+/// Buffers a forward pass fills and its backward pass reads.
+#[derive(Clone, Debug, Default)]
+pub struct MlpCache {
+    batch: usize,
+    /// `acts[0]` = input `[batch, sizes[0]]`, `acts[l+1]` = output of layer `l`.
+    acts: Vec<Vec<f32>>,
+    delta: Vec<f32>,
+    delta_next: Vec<f32>,
+}
+
+impl MlpCache {
+    /// The batch size of the last forward pass.
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+    /// The output of the last forward pass, `[batch, out]`.
+    pub fn output(&self) -> &[f32] {
+        self.acts.last().map(|v| v.as_slice()).unwrap_or(&[])
+    }
+}
+
+fn resize(v: &mut Vec<f32>, n: usize) {
+    if v.len() != n {
+        v.resize(n, 0.0);
+    }
+}
+
+/// Fills `w: [rows, cols]` with a scaled orthogonal matrix (Gram-Schmidt in f64
+/// on the smaller side of a Gaussian matrix).
+fn orthogonal(w: &mut [f32], rows: usize, cols: usize, gain: f32, rng: &mut Rng) {
+    let (n, m) = (rows.min(cols), rows.max(cols));
+    // n orthonormal vectors of length m.
+    let mut q: Vec<Vec<f64>> = Vec::with_capacity(n);
+    while q.len() < n {
+        let mut v: Vec<f64> = (0..m).map(|_| normal(rng) as f64).collect();
+        for u in &q {
+            let d: f64 = v.iter().zip(u).map(|(a, b)| a * b).sum();
+            v.iter_mut().zip(u).for_each(|(a, b)| *a -= d * b);
+        }
+        let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if norm > 1e-6 {
+            v.iter_mut().for_each(|a| *a /= norm);
+            q.push(v);
+        }
+    }
+    for r in 0..rows {
+        for c in 0..cols {
+            let x = if rows <= cols { q[r][c] } else { q[c][r] };
+            w[r * cols + c] = gain * x as f32;
+        }
+    }
+}
+
+impl Mlp {
+    /// Builds the network and initialises it from `rng`.
+    pub fn new(config: MlpConfig, rng: &mut Rng) -> Result<Self> {
+        if config.sizes.len() < 2 || config.sizes.iter().any(|&s| s == 0) {
+            return Err(Error::config(
+                "mlp.sizes",
+                format!(
+                    "need at least input and output widths, all > 0, got {:?}",
+                    config.sizes
+                ),
+            ));
+        }
+        let mut layers = Vec::new();
+        let mut off = 0;
+        for win in config.sizes.windows(2) {
+            let (fan_in, fan_out) = (win[0], win[1]);
+            layers.push(Layer {
+                fan_in,
+                fan_out,
+                w: off,
+                b: off + fan_in * fan_out,
+            });
+            off += fan_in * fan_out + fan_out;
+        }
+        let mut params = vec![0.0; off];
+        let last = layers.len() - 1;
+        for (i, l) in layers.iter().enumerate() {
+            let w = &mut params[l.w..l.w + l.fan_in * l.fan_out];
+            match config.init {
+                Init::Orthogonal {
+                    hidden_gain,
+                    output_gain,
+                } => {
+                    let gain = if i == last { output_gain } else { hidden_gain };
+                    orthogonal(w, l.fan_in, l.fan_out, gain, rng);
+                }
+                Init::Uniform => {
+                    let bound = 1.0 / (l.fan_in as f32).sqrt();
+                    w.iter_mut().for_each(|x| *x = uniform(rng, -bound, bound));
+                }
+            }
+        }
+        Ok(Mlp {
+            config,
+            layers,
+            params,
+        })
+    }
+
+    /// The config the network was built from.
+    pub fn config(&self) -> &MlpConfig {
+        &self.config
+    }
+    /// Width of the input.
+    pub fn input_dim(&self) -> usize {
+        self.config.sizes[0]
+    }
+    /// Width of the output.
+    pub fn output_dim(&self) -> usize {
+        *self.config.sizes.last().unwrap()
+    }
+    /// Number of scalar parameters.
+    pub fn num_params(&self) -> usize {
+        self.params.len()
+    }
+    /// A zeroed gradient buffer of the right size.
+    pub fn zero_grads(&self) -> Vec<f32> {
+        vec![0.0; self.params.len()]
+    }
+    /// Weight `[fan_in, fan_out]` of layer `l`.
+    pub fn weight(&self, l: usize) -> &[f32] {
+        let ly = self.layers[l];
+        &self.params[ly.w..ly.w + ly.fan_in * ly.fan_out]
+    }
+    /// Range of layer `l`'s weight inside `params` (and inside a gradient buffer).
+    pub fn weight_range(&self, l: usize) -> std::ops::Range<usize> {
+        let ly = self.layers[l];
+        ly.w..ly.w + ly.fan_in * ly.fan_out
+    }
+    /// Number of layers.
+    pub fn num_layers(&self) -> usize {
+        self.layers.len()
+    }
+
+    /// Forward pass on `x: [batch, in]`; returns `[batch, out]` (kept in `cache`).
+    pub fn forward<'c>(&self, x: &[f32], batch: usize, cache: &'c mut MlpCache) -> &'c [f32] {
+        assert_eq!(
+            x.len(),
+            batch * self.input_dim(),
+            "mlp input: expected [batch={batch}, {}]",
+            self.input_dim()
+        );
+        let n = self.layers.len();
+        cache.batch = batch;
+        if cache.acts.len() != n + 1 {
+            cache.acts.resize_with(n + 1, Vec::new);
+        }
+        resize(&mut cache.acts[0], x.len());
+        cache.acts[0].copy_from_slice(x);
+        for (i, l) in self.layers.iter().enumerate() {
+            let (prev, rest) = cache.acts.split_at_mut(i + 1);
+            let input = &prev[i];
+            let out = &mut rest[0];
+            resize(out, batch * l.fan_out);
+            let bias = &self.params[l.b..l.b + l.fan_out];
+            // [batch, fan_out] = bias broadcast, then += x · W
+            out.chunks_exact_mut(l.fan_out)
+                .for_each(|row| row.copy_from_slice(bias));
+            let w = &self.params[l.w..l.w + l.fan_in * l.fan_out];
+            matmul(out, input, w, batch, l.fan_in, l.fan_out, true);
+            let act = if i + 1 == n {
+                self.config.output
+            } else {
+                self.config.hidden
+            };
+            act.forward(out);
+        }
+        &cache.acts[n]
+    }
+
+    /// Backward pass for the last forward on `cache`.
+    ///
+    /// `dy: [batch, out]` is the loss gradient w.r.t. the output. Parameter
+    /// gradients are *added* to `grads` (so several losses can share one
+    /// buffer); the input gradient `[batch, in]` is written to `dx` if given.
+    pub fn backward(
+        &self,
+        cache: &mut MlpCache,
+        dy: &[f32],
+        grads: &mut [f32],
+        dx: Option<&mut [f32]>,
+    ) {
+        let batch = cache.batch;
+        let n = self.layers.len();
+        assert_eq!(dy.len(), batch * self.output_dim(), "mlp backward: dy shape");
+        assert_eq!(grads.len(), self.params.len(), "mlp backward: grads shape");
+        let MlpCache {
+            acts,
+            delta,
+            delta_next,
+            ..
+        } = cache;
+        resize(delta, dy.len());
+        delta.copy_from_slice(dy);
+        let want_dx = dx.is_some();
+        for i in (0..n).rev() {
+            let l = self.layers[i];
+            let act = if i + 1 == n {
+                self.config.output
+            } else {
+                self.config.hidden
+            };
+            // delta: [batch, fan_out], now w.r.t. the pre-activation.
+            act.backward(&acts[i + 1], delta);
+            let (gw, gb) = grads[l.w..l.b + l.fan_out].split_at_mut(l.fan_in * l.fan_out);
+            // dW[fan_in, fan_out] += xᵀ · delta
+            matmul_tn(gw, &acts[i], delta, batch, l.fan_in, l.fan_out, true);
+            for row in delta.chunks_exact(l.fan_out) {
+                gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
+            }
+            if i > 0 || want_dx {
+                // dX[batch, fan_in] = delta · Wᵀ
+                resize(delta_next, batch * l.fan_in);
+                let w = &self.params[l.w..l.w + l.fan_in * l.fan_out];
+                matmul_nt(delta_next, delta, w, batch, l.fan_out, l.fan_in, false);
+                std::mem::swap(delta, delta_next);
+            }
+        }
+        if let Some(dx) = dx {
+            dx.copy_from_slice(delta);
+        }
+    }
+
+    /// Named tensors for serialisation: `{prefix}.{l}.weight` `[in, out]`, `{prefix}.{l}.bias`.
+    pub fn tensors(&self, prefix: &str) -> Vec<(String, Vec<usize>, &[f32])> {
+        let mut out = Vec::new();
+        for (i, l) in self.layers.iter().enumerate() {
+            out.push((
+                format!("{prefix}.{i}.weight"),
+                vec![l.fan_in, l.fan_out],
+                &self.params[l.w..l.w + l.fan_in * l.fan_out],
+            ));
+            out.push((
+                format!("{prefix}.{i}.bias"),
+                vec![l.fan_out],
+                &self.params[l.b..l.b + l.fan_out],
+            ));
+        }
+        out
+    }
+
+    /// Loads the tensors written by [`Mlp::tensors`], checking every shape.
+    pub fn load(&mut self, prefix: &str, store: &super::io::TensorStore) -> Result<()> {
+        for (i, l) in self.layers.clone().iter().enumerate() {
+            let w = store.get(&format!("{prefix}.{i}.weight"), &[l.fan_in, l.fan_out])?;
+            self.params[l.w..l.w + w.len()].copy_from_slice(w);
+            let b = store.get(&format!("{prefix}.{i}.bias"), &[l.fan_out])?;
+            check_len("bias", b.len(), l.fan_out)?;
+            self.params[l.b..l.b + b.len()].copy_from_slice(b);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::seeded;
+
+    /// Loss = sum(coef ⊙ y); compares analytic with central finite differences.
+    fn grad_check(config: MlpConfig, h: f32) {
+        let mut rng = seeded(3);
+        let mut mlp = Mlp::new(config, &mut rng).unwrap();
+        // Move biases off zero so they matter.
+        for p in mlp.params.iter_mut() {
+            *p += 0.1 * normal(&mut rng);
+        }
+        let batch = 5;
+        let x: Vec<f32> = (0..batch * mlp.input_dim())
+            .map(|_| normal(&mut rng))
+            .collect();
+        let coef: Vec<f32> = (0..batch * mlp.output_dim())
+            .map(|_| normal(&mut rng))
+            .collect();
+        let loss = |m: &Mlp, x: &[f32]| -> f64 {
+            let mut c = MlpCache::default();
+            let y = m.forward(x, batch, &mut c);
+            y.iter().zip(&coef).map(|(a, b)| (*a as f64) * (*b as f64)).sum()
+        };
+        let mut cache = MlpCache::default();
+        mlp.forward(&x, batch, &mut cache);
+        let mut grads = mlp.zero_grads();
+        let mut dx = vec![0.0; x.len()];
+        mlp.backward(&mut cache, &coef, &mut grads, Some(&mut dx));
+                let mut worst = 0.0f64;
+        for i in 0..mlp.params.len() {
+            let orig = mlp.params[i];
+            mlp.params[i] = orig + h;
+            let up = loss(&mlp, &x);
+            mlp.params[i] = orig - h;
+            let down = loss(&mlp, &x);
+            mlp.params[i] = orig;
+            let fd = (up - down) / (2.0 * h as f64);
+            let err = (fd - grads[i] as f64).abs() / (1.0 + fd.abs());
+            worst = worst.max(err);
+        }
+        let mut xp = x.clone();
+        for i in 0..x.len() {
+            xp[i] = x[i] + h;
+            let up = loss(&mlp, &xp);
+            xp[i] = x[i] - h;
+            let down = loss(&mlp, &xp);
+            xp[i] = x[i];
+            let fd = (up - down) / (2.0 * h as f64);
+            worst = worst.max((fd - dx[i] as f64).abs() / (1.0 + fd.abs()));
+        }
+        assert!(worst < 5e-3, "worst relative gradient error {worst}");
+    }
+
+    #[test]
+    fn gradients_match_finite_differences_tanh() {
+        grad_check(MlpConfig::new(4, &[6, 5], 3, Activation::Tanh), 1e-2);
+    }
+
+    #[test]
+    fn gradients_match_finite_differences_relu_with_output_act() {
+        let cfg = MlpConfig::new(3, &[7], 2, Activation::Relu)
+            .with_output(Activation::Tanh)
+            .with_init(Init::Uniform);
+        // A small step keeps the differences off the ReLU kinks.
+        grad_check(cfg, 1e-3);
+    }
+
+    #[test]
+    fn orthogonal_init_is_orthogonal() {
+        let mut rng = seeded(1);
+        let cfg = MlpConfig::new(8, &[], 5, Activation::Identity).with_init(Init::Orthogonal {
+            hidden_gain: 1.0,
+            output_gain: 2.0,
+        });
+        let m = Mlp::new(cfg, &mut rng).unwrap();
+        let w = m.weight(0); // [8, 5]: columns orthonormal, scaled by 2
+        for a in 0..5 {
+            for b in 0..5 {
+                let d: f32 = (0..8).map(|r| w[r * 5 + a] * w[r * 5 + b]).sum();
+                let want = if a == b { 4.0 } else { 0.0 };
+                assert!((d - want).abs() < 1e-4, "{a},{b}: {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_sizes_are_an_error() {
+        let mut rng = seeded(1);
+        let cfg = MlpConfig {
+            sizes: vec![3],
+            hidden: Activation::Tanh,
+            output: Activation::Identity,
+            init: Init::Uniform,
+        };
+        assert!(Mlp::new(cfg, &mut rng).is_err());
+    }
+}

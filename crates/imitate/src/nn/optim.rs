@@ -1,0 +1,149 @@
+//! Adam and global gradient-norm clipping.
+
+use serde::{Deserialize, Serialize};
+
+/// Adam hyper-parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct AdamConfig {
+    /// Learning rate.
+    pub lr: f32,
+    /// First-moment decay.
+    pub beta1: f32,
+    /// Second-moment decay.
+    pub beta2: f32,
+    /// Denominator fuzz.
+    pub eps: f32,
+    /// L2 penalty added to the gradient (PyTorch `Adam(weight_decay=…)` semantics).
+    pub weight_decay: f32,
+}
+
+impl Default for AdamConfig {
+    fn default() -> Self {
+        AdamConfig {
+            lr: 3e-4,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+        }
+    }
+}
+
+impl AdamConfig {
+    /// Default Adam with learning rate `lr`.
+    pub fn lr(lr: f32) -> Self {
+        AdamConfig {
+            lr,
+            ..Default::default()
+        }
+    }
+}
+
+/// Adam state for one flat parameter vector.
+#[derive(Clone, Debug)]
+pub struct Adam {
+    /// Hyper-parameters; `lr` may be changed between steps (KL-adaptive schedules do).
+    pub config: AdamConfig,
+    m: Vec<f32>,
+    v: Vec<f32>,
+    t: u32,
+}
+
+impl Adam {
+    /// State for `n` parameters.
+    pub fn new(config: AdamConfig, n: usize) -> Self {
+        Adam {
+            config,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        }
+    }
+
+    /// One update of `params` with `grads` (same length as at construction).
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
+        assert!(params.len() == self.m.len() && grads.len() == self.m.len());
+        self.t += 1;
+        let c = self.config;
+        let bc1 = 1.0 - c.beta1.powi(self.t as i32);
+        let bc2 = 1.0 - c.beta2.powi(self.t as i32);
+        let step = c.lr / bc1;
+        let inv_bc2_sqrt = 1.0 / bc2.sqrt();
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(self.m.iter_mut())
+            .zip(self.v.iter_mut())
+        {
+            let g = g + c.weight_decay * *p;
+            *m = c.beta1 * *m + (1.0 - c.beta1) * g;
+            *v = c.beta2 * *v + (1.0 - c.beta2) * g * g;
+            *p -= step * *m / ((*v).sqrt() * inv_bc2_sqrt + c.eps);
+        }
+    }
+}
+
+/// The L2 norm over several gradient slices taken together.
+pub fn global_norm(grads: &[&[f32]]) -> f32 {
+    grads
+        .iter()
+        .flat_map(|g| g.iter())
+        .map(|&x| (x as f64) * (x as f64))
+        .sum::<f64>()
+        .sqrt() as f32
+}
+
+/// Rescales all slices together so their global norm is at most `max_norm`;
+/// returns the norm before clipping.
+pub fn clip_global_norm(grads: &mut [&mut [f32]], max_norm: f32) -> f32 {
+    let norm = grads
+        .iter()
+        .flat_map(|g| g.iter())
+        .map(|&x| (x as f64) * (x as f64))
+        .sum::<f64>()
+        .sqrt() as f32;
+    if norm > max_norm && norm.is_finite() {
+        let s = max_norm / (norm + 1e-6);
+        grads
+            .iter_mut()
+            .for_each(|g| g.iter_mut().for_each(|x| *x *= s));
+    }
+    norm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn adam_minimises_a_quadratic() {
+        let mut p = vec![3.0f32, -2.0];
+        let mut opt = Adam::new(AdamConfig::lr(0.1), 2);
+        for _ in 0..500 {
+            let g: Vec<f32> = p.iter().map(|x| 2.0 * x).collect();
+            opt.step(&mut p, &g);
+        }
+        assert!(p.iter().all(|x| x.abs() < 1e-2), "{p:?}");
+    }
+
+    #[test]
+    fn first_adam_step_has_size_lr() {
+        // With bias correction the first step is lr·sign(g).
+        let mut p = vec![1.0f32];
+        let mut opt = Adam::new(AdamConfig::lr(0.01), 1);
+        opt.step(&mut p, &[123.0]);
+        assert!((p[0] - 0.99).abs() < 1e-6);
+    }
+
+    #[test]
+    fn clipping_bounds_the_joint_norm() {
+        let mut a = vec![3.0f32];
+        let mut b = vec![4.0f32];
+        let n = clip_global_norm(&mut [&mut a, &mut b], 1.0);
+        assert!((n - 5.0).abs() < 1e-6);
+        assert!((global_norm(&[&a, &b]) - 1.0).abs() < 1e-4);
+        let n = clip_global_norm(&mut [&mut a, &mut b], 10.0);
+        assert!(n < 1.01 && (a[0] - 0.6).abs() < 1e-3);
+    }
+}
