@@ -1,0 +1,147 @@
+//! Environments with behaviour modes.
+//!
+//! Every task here has `K` behaviour modes (reach target k, circle k, run
+//! forward/backward, ...). The mode is an argument of [`Env::reset`]; the
+//! training reward never depends on it, while [`StepResult::eval_reward`] scores
+//! the step *for the current mode*, which is what the paper's per-mode task
+//! reward averages. [`Expert`]s produce the demonstrations.
+
+pub mod trajectory2d;
+pub mod vec_env;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::rng::Rng;
+
+pub use trajectory2d::{Trajectory2d, Trajectory2dConfig, Trajectory2dExpert, Variant};
+pub use vec_env::VecEnv;
+
+/// What a learner needs to know about an environment.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvSpec {
+    /// Registry name, e.g. `trajectory2d`.
+    pub id: String,
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Action width; actions are expected in `[-1, 1]`.
+    pub act_dim: usize,
+    /// Number of behaviour modes `K`.
+    pub num_modes: usize,
+    /// Episode length at which `truncated` is set.
+    pub max_steps: usize,
+    /// The env's own parameters (JSON), stored in demonstration files so that a
+    /// file made for other parameters is refused.
+    pub params: serde_json::Value,
+}
+
+/// The outcome of one [`Env::step`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepResult {
+    /// Training reward (mode-independent; often zero or a control cost).
+    pub reward: f32,
+    /// Evaluation reward of this step for the current mode.
+    pub eval_reward: f32,
+    /// The episode ended in a terminal state (no bootstrapping).
+    pub terminated: bool,
+    /// The episode was cut by the time limit (bootstrap from the last state).
+    pub truncated: bool,
+}
+
+impl StepResult {
+    /// Whether the episode is over for either reason.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// A single environment instance.
+pub trait Env: Send {
+    /// Sizes and identity.
+    fn spec(&self) -> &EnvSpec;
+    /// Starts an episode in `mode` (or a mode drawn from `seed` if `None`),
+    /// writes the first observation into `obs` and returns the mode.
+    fn reset(&mut self, seed: u64, mode: Option<usize>, obs: &mut [f32]) -> usize;
+    /// Applies `action` and writes the next observation into `obs`.
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> StepResult;
+    /// The mode of the running episode.
+    fn mode(&self) -> usize;
+    /// A 2-D point that summarises the state for plots (the agent's position,
+    /// a fingertip, a torso), if the env has one.
+    fn position(&self) -> Option<[f32; 2]> {
+        None
+    }
+}
+
+/// A per-mode demonstrator: acts from the observation and the mode it shows.
+pub trait Expert: Send {
+    /// Writes the expert's action for `obs` in `mode` into `action`.
+    fn act(&mut self, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]);
+}
+
+/// Names the core registry knows (the MuJoCo crate adds its own).
+pub const CORE_ENVS: &[&str] = &["trajectory2d", "trajectory2d-code"];
+
+/// Builds a core environment with its default parameters by name; `params`
+/// (JSON, may be partial) overrides fields.
+pub fn make(name: &str, params: Option<&serde_json::Value>) -> Result<Box<dyn Env>> {
+    match name {
+        "trajectory2d" | "trajectory2d-code" => {
+            let mut cfg = if name == "trajectory2d" {
+                Trajectory2dConfig::default()
+            } else {
+                Trajectory2dConfig::code_variant()
+            };
+            if let Some(p) = params {
+                cfg = merge_json(&cfg, p)?;
+            }
+            Ok(Box::new(Trajectory2d::new(cfg)?))
+        }
+        other => Err(Error::UnknownEnv {
+            name: other.to_string(),
+            known: CORE_ENVS.join(", "),
+        }),
+    }
+}
+
+/// The scripted expert of a core environment.
+pub fn make_expert(spec: &EnvSpec) -> Result<Box<dyn Expert>> {
+    match spec.id.as_str() {
+        "trajectory2d" => {
+            let cfg: Trajectory2dConfig = serde_json::from_value(spec.params.clone())
+                .map_err(|e| Error::config("env.params", e.to_string()))?;
+            Ok(Box::new(Trajectory2dExpert::new(cfg)))
+        }
+        other => Err(Error::UnknownEnv {
+            name: other.to_string(),
+            known: CORE_ENVS.join(", "),
+        }),
+    }
+}
+
+/// Overlays the fields of `patch` on `base` (both as JSON objects), refusing
+/// unknown fields so that a typo is an error rather than a silent default.
+pub fn merge_json<T: Serialize + serde::de::DeserializeOwned>(
+    base: &T,
+    patch: &serde_json::Value,
+) -> Result<T> {
+    let mut v = serde_json::to_value(base).expect("config serialises");
+    match (v.as_object_mut(), patch.as_object()) {
+        (Some(obj), Some(p)) => {
+            for (k, val) in p {
+                if !obj.contains_key(k) {
+                    return Err(Error::config(
+                        k,
+                        format!(
+                            "unknown parameter (known: {})",
+                            obj.keys().cloned().collect::<Vec<_>>().join(", ")
+                        ),
+                    ));
+                }
+                obj.insert(k.clone(), val.clone());
+            }
+        }
+        _ => return Err(Error::config("env.params", "expected a table of parameters")),
+    }
+    serde_json::from_value(v).map_err(|e| Error::config("env.params", e.to_string()))
+}

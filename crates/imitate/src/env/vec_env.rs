@@ -1,0 +1,175 @@
+//! N environments stepped together, so the policy runs once per step on a
+//! `[N, obs_dim]` batch. Finished episodes reset automatically; the final
+//! observation of a finished episode is kept for bootstrapping.
+
+use super::{Env, EnvSpec, StepResult};
+use crate::rng::child_seed;
+
+/// A batch of environments of one kind.
+pub struct VecEnv {
+    envs: Vec<Box<dyn Env>>,
+    spec: EnvSpec,
+    /// Current observations `[n, obs_dim]`.
+    obs: Vec<f32>,
+    /// Final observations of episodes that ended on the last step `[n, obs_dim]`
+    /// (rows of envs that did not finish hold their current observation).
+    final_obs: Vec<f32>,
+    results: Vec<StepResult>,
+    /// Mode forced at each env's next reset (`None`: drawn from the seed).
+    pub reset_modes: Vec<Option<usize>>,
+    seed: u64,
+    episodes: Vec<u64>,
+    /// Worker threads for stepping (1 = the calling thread only).
+    pub threads: usize,
+}
+
+impl VecEnv {
+    /// Wraps `envs` (all of one spec); nothing is reset until [`VecEnv::reset_all`].
+    pub fn new(envs: Vec<Box<dyn Env>>, seed: u64) -> Self {
+        assert!(!envs.is_empty(), "VecEnv needs at least one env");
+        let spec = envs[0].spec().clone();
+        let n = envs.len();
+        VecEnv {
+            obs: vec![0.0; n * spec.obs_dim],
+            final_obs: vec![0.0; n * spec.obs_dim],
+            results: vec![StepResult::default(); n],
+            reset_modes: vec![None; n],
+            episodes: vec![0; n],
+            envs,
+            spec,
+            seed,
+            threads: 1,
+        }
+    }
+
+    /// Number of envs.
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+    /// Always false (a VecEnv holds at least one env).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+    /// The shared spec.
+    pub fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+    /// Current observations `[n, obs_dim]`.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    /// See the field doc.
+    pub fn final_obs(&self) -> &[f32] {
+        &self.final_obs
+    }
+    /// The env at `i` (for its mode or position).
+    pub fn env(&self, i: usize) -> &dyn Env {
+        self.envs[i].as_ref()
+    }
+
+    fn next_seed(seed: u64, i: usize, episodes: &mut u64) -> u64 {
+        *episodes += 1;
+        child_seed(seed, ((i as u64) << 32) | *episodes)
+    }
+
+    /// Resets every env (with `reset_modes`).
+    pub fn reset_all(&mut self) {
+        let d = self.spec.obs_dim;
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            let s = Self::next_seed(self.seed, i, &mut self.episodes[i]);
+            env.reset(s, self.reset_modes[i], &mut self.obs[i * d..(i + 1) * d]);
+        }
+    }
+
+    /// Steps every env with `actions: [n, act_dim]`; envs whose episode ended
+    /// are reset (their last observation goes to `final_obs`).
+    pub fn step(&mut self, actions: &[f32]) -> &[StepResult] {
+        let (d, a) = (self.spec.obs_dim, self.spec.act_dim);
+        assert_eq!(actions.len(), self.envs.len() * a, "actions: [n_envs, act_dim]");
+        let seed = self.seed;
+        let chunk = self.envs.len().div_ceil(self.threads.max(1));
+        let work = |base: usize,
+                    envs: &mut [Box<dyn Env>],
+                    obs: &mut [f32],
+                    fin: &mut [f32],
+                    res: &mut [StepResult],
+                    eps: &mut [u64],
+                    modes: &[Option<usize>]| {
+            for j in 0..envs.len() {
+                let o = &mut obs[j * d..(j + 1) * d];
+                let r = envs[j].step(&actions[(base + j) * a..(base + j + 1) * a], o);
+                fin[j * d..(j + 1) * d].copy_from_slice(o);
+                if r.done() {
+                    let s = Self::next_seed(seed, base + j, &mut eps[j]);
+                    envs[j].reset(s, modes[j], o);
+                }
+                res[j] = r;
+            }
+        };
+        if self.threads <= 1 {
+            work(
+                0,
+                &mut self.envs,
+                &mut self.obs,
+                &mut self.final_obs,
+                &mut self.results,
+                &mut self.episodes,
+                &self.reset_modes,
+            );
+        } else {
+            std::thread::scope(|s| {
+                let parts = self
+                    .envs
+                    .chunks_mut(chunk)
+                    .zip(self.obs.chunks_mut(chunk * d))
+                    .zip(self.final_obs.chunks_mut(chunk * d))
+                    .zip(self.results.chunks_mut(chunk))
+                    .zip(self.episodes.chunks_mut(chunk))
+                    .zip(self.reset_modes.chunks(chunk))
+                    .enumerate();
+                for (ci, (((((e, o), f), r), ep), m)) in parts {
+                    let work = &work;
+                    s.spawn(move || work(ci * chunk, e, o, f, r, ep, m));
+                }
+            });
+        }
+        &self.results
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{Trajectory2d, Trajectory2dConfig};
+
+    fn make(n: usize) -> VecEnv {
+        let envs = (0..n)
+            .map(|_| {
+                Box::new(Trajectory2d::new(Trajectory2dConfig::default()).unwrap()) as Box<dyn Env>
+            })
+            .collect();
+        VecEnv::new(envs, 7)
+    }
+
+    #[test]
+    fn threads_give_the_same_result_and_episodes_reset() {
+        let mut a = make(5);
+        let mut b = make(5);
+        b.threads = 2;
+        a.reset_all();
+        b.reset_all();
+        let act: Vec<f32> = (0..10).map(|i| (i as f32 * 0.7).sin()).collect();
+        let mut dones = 0;
+        for _ in 0..60 {
+            let ra = a.step(&act).to_vec();
+            let rb = b.step(&act).to_vec();
+            assert_eq!(ra, rb);
+            assert_eq!(a.obs(), b.obs());
+            dones += ra.iter().filter(|r| r.done()).count();
+        }
+        assert_eq!(dones, 5);
+        // after the reset the observation is the start again, the final one is kept
+        assert!(a.obs().iter().all(|&x| x == 0.0));
+        assert!(a.final_obs().iter().any(|&x| x != 0.0));
+    }
+}

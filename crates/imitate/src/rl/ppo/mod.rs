@@ -1,0 +1,339 @@
+//! Proximal policy optimisation with GAE, a separate value network and an
+//! optional KL-adaptive learning rate.
+//!
+//! [`Ppo::update`] takes a filled [`Rollout`] (rewards, values, advantages
+//! set) and runs `epochs` passes of minibatch gradient steps. An optional hook
+//! receives `∂(policy loss)/∂(policy input)` per minibatch: Ess-InfoGAIL uses it
+//! to train its skill distribution `p(c)` through the policy's input.
+
+pub mod gae;
+pub mod loss;
+
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+use super::policy::{GaussianPolicy, PolicyConfig};
+use super::rollout::Rollout;
+use crate::error::{Error, Result};
+use crate::nn::dist::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_backward};
+use crate::nn::{clip_global_norm, Adam, AdamConfig, Init, Mlp, MlpCache, MlpConfig, TensorStore};
+use crate::rng::Rng;
+use loss::{clipped_surrogate, explained_variance, normalize};
+
+/// KL-adaptive learning-rate schedule: after each epoch, divide the learning
+/// rates by `factor` if the approximate KL exceeds `2·target`, multiply by it
+/// if below `target/2`, and keep them within `[min_lr, max_lr]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct KlSchedule {
+    /// Desired approximate KL per epoch.
+    pub target: f32,
+    /// Multiplicative step of the learning rate.
+    pub factor: f32,
+    /// Lower bound of the learning rate.
+    pub min_lr: f32,
+    /// Upper bound of the learning rate.
+    pub max_lr: f32,
+}
+
+impl Default for KlSchedule {
+    fn default() -> Self {
+        KlSchedule {
+            target: 0.01,
+            factor: 1.5,
+            min_lr: 1e-5,
+            max_lr: 1e-2,
+        }
+    }
+}
+
+/// PPO hyper-parameters (defaults: the Ess-InfoGAIL authors' settings, except
+/// the env count, which is ours: they use one env).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PpoConfig {
+    /// Parallel environments.
+    pub n_envs: usize,
+    /// Steps per env per iteration (batch = `n_envs · n_steps`).
+    pub n_steps: usize,
+    /// Passes over the batch per iteration.
+    pub epochs: usize,
+    /// Minibatches per epoch (1 = full batch).
+    pub minibatches: usize,
+    /// Clip range of the probability ratio.
+    pub clip: f32,
+    /// Discount factor.
+    pub gamma: f32,
+    /// GAE λ.
+    pub gae_lambda: f32,
+    /// Weight of the clipped surrogate.
+    pub surrogate_coef: f32,
+    /// Weight of the value MSE.
+    pub value_coef: f32,
+    /// Weight of the entropy bonus.
+    pub entropy_coef: f32,
+    /// Global gradient-norm bound, applied to the policy and the value network separately.
+    pub max_grad_norm: f32,
+    /// Adam learning rate of the policy.
+    pub policy_lr: f32,
+    /// Adam learning rate of the value network.
+    pub value_lr: f32,
+    /// Normalise advantages over the batch.
+    pub normalize_advantages: bool,
+    /// KL-adaptive learning rate (none: fixed rates).
+    pub kl_schedule: Option<KlSchedule>,
+    /// Hidden widths of the value network.
+    pub value_hidden: Vec<usize>,
+    /// The policy network.
+    pub policy: PolicyConfig,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            n_envs: 50,
+            n_steps: 100,
+            epochs: 20,
+            minibatches: 1,
+            clip: 0.2,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            surrogate_coef: 4.0,
+            value_coef: 5.0,
+            entropy_coef: 0.0,
+            max_grad_norm: 1.0,
+            policy_lr: 3e-3,
+            value_lr: 3e-3,
+            normalize_advantages: true,
+            kl_schedule: Some(KlSchedule::default()),
+            value_hidden: vec![64, 64],
+            policy: PolicyConfig::default(),
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |f: &str, ok: bool| {
+            if ok {
+                Ok(())
+            } else {
+                Err(Error::config(f, "must be positive"))
+            }
+        };
+        pos("ppo.n_envs", self.n_envs > 0)?;
+        pos("ppo.n_steps", self.n_steps > 0)?;
+        pos("ppo.epochs", self.epochs > 0)?;
+        pos("ppo.minibatches", self.minibatches > 0 && self.minibatches <= self.n_envs * self.n_steps)?;
+        pos("ppo.clip", self.clip > 0.0)?;
+        pos("ppo.policy_lr", self.policy_lr > 0.0)?;
+        pos("ppo.value_lr", self.value_lr > 0.0)?;
+        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
+            return Err(Error::config("ppo.gamma/gae_lambda", "must lie in [0, 1]"));
+        }
+        Ok(())
+    }
+    /// Rows per iteration.
+    pub fn batch_size(&self) -> usize {
+        self.n_envs * self.n_steps
+    }
+}
+
+/// Diagnostics of one update, averaged over its minibatches.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct PpoStats {
+    /// Clipped surrogate loss.
+    pub policy_loss: f32,
+    /// Value MSE.
+    pub value_loss: f32,
+    /// Policy entropy (nats, pre-squash Gaussian).
+    pub entropy: f32,
+    /// Approximate KL of the last epoch.
+    pub approx_kl: f32,
+    /// Fraction of clipped ratios.
+    pub clip_frac: f32,
+    /// Explained variance of the value function before the update.
+    pub explained_variance: f32,
+    /// Policy learning rate after the update.
+    pub policy_lr: f32,
+    /// Policy gradient norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// Hook that receives `(epoch, row indices of the minibatch, ∂loss/∂input [m, in])`.
+pub type InputGradHook<'a> = &'a mut dyn FnMut(usize, &[usize], &[f32]);
+
+/// A PPO learner: policy, value network and their optimisers.
+pub struct Ppo {
+    /// Hyper-parameters.
+    pub config: PpoConfig,
+    /// The policy.
+    pub policy: GaussianPolicy,
+    /// The value network `[input] -> [1]`.
+    pub value: Mlp,
+    pi_opt: Adam,
+    std_opt: Adam,
+    v_opt: Adam,
+    pi_cache: MlpCache,
+    v_cache: MlpCache,
+}
+
+impl Ppo {
+    /// A learner for policy input width `input` and action width `act_dim`.
+    pub fn new(config: PpoConfig, input: usize, act_dim: usize, rng: &mut Rng) -> Result<Self> {
+        config.validate()?;
+        let policy = GaussianPolicy::new(input, act_dim, &config.policy, rng)?;
+        let value = Mlp::new(
+            MlpConfig::new(input, &config.value_hidden, 1, config.policy.activation).with_init(
+                Init::Orthogonal {
+                    hidden_gain: std::f32::consts::SQRT_2,
+                    output_gain: 1.0,
+                },
+            ),
+            rng,
+        )?;
+        Ok(Ppo {
+            pi_opt: Adam::new(AdamConfig::lr(config.policy_lr), policy.net.num_params()),
+            std_opt: Adam::new(AdamConfig::lr(config.policy_lr), act_dim),
+            v_opt: Adam::new(AdamConfig::lr(config.value_lr), value.num_params()),
+            config,
+            policy,
+            value,
+            pi_cache: MlpCache::default(),
+            v_cache: MlpCache::default(),
+        })
+    }
+
+    /// Computes values, GAE and returns on a rollout whose `rewards` are set.
+    pub fn prepare(&mut self, ro: &mut Rollout) {
+        ro.compute_values(&self.value, &mut self.v_cache);
+        ro.compute_gae(self.config.gamma, self.config.gae_lambda);
+    }
+
+    /// Runs the PPO epochs on a prepared rollout.
+    pub fn update(&mut self, ro: &Rollout, rng: &mut Rng, mut hook: Option<InputGradHook>) -> PpoStats {
+        let c = self.config.clone();
+        let rows = ro.len();
+        let (inp, a) = (ro.input_dim(), ro.act_dim);
+        let mut adv = ro.advantages.clone();
+        if c.normalize_advantages {
+            normalize(&mut adv);
+        }
+        let mut stats = PpoStats {
+            explained_variance: explained_variance(&ro.values, &ro.returns),
+            ..Default::default()
+        };
+        let mut order: Vec<usize> = (0..rows).collect();
+        let mb = rows.div_ceil(c.minibatches);
+        let mut g_pi = self.policy.net.zero_grads();
+        let mut g_std = vec![0.0; a];
+        let mut g_v = self.value.zero_grads();
+        let (mut x, mut u, mut lp_old, mut ad, mut ret) = (vec![], vec![], vec![], vec![], vec![]);
+        let mut steps = 0usize;
+        for epoch in 0..c.epochs {
+            if c.minibatches > 1 {
+                order.shuffle(rng);
+            }
+            let mut epoch_kl = 0.0;
+            let mut n_mb = 0;
+            for idx in order.chunks(mb) {
+                let m = idx.len();
+                gather(&ro.inputs, inp, idx, &mut x);
+                gather(&ro.u, a, idx, &mut u);
+                gather(&ro.logp, 1, idx, &mut lp_old);
+                gather(&adv, 1, idx, &mut ad);
+                gather(&ro.returns, 1, idx, &mut ret);
+                // Policy: [m, in] -> mean [m, a]
+                let mean = self.policy.net.forward(&x, m, &mut self.pi_cache).to_vec();
+                let mut lp_new = vec![0.0; m];
+                gaussian_log_prob(&mean, &self.policy.log_std, &u, &mut lp_new);
+                let mut dlogp = vec![0.0; m];
+                let s = clipped_surrogate(&lp_new, &lp_old, &ad, c.clip, c.surrogate_coef, &mut dlogp);
+                let mut dmean = vec![0.0; m * a];
+                g_pi.fill(0.0);
+                g_std.fill(0.0);
+                gaussian_log_prob_backward(&mean, &self.policy.log_std, &u, &dlogp, &mut dmean, &mut g_std);
+                // entropy bonus: ∂H/∂log_std = 1
+                g_std.iter_mut().for_each(|g| *g -= c.entropy_coef);
+                let mut dx = if hook.is_some() { vec![0.0; m * inp] } else { vec![] };
+                self.policy.net.backward(
+                    &mut self.pi_cache,
+                    &dmean,
+                    &mut g_pi,
+                    if hook.is_some() { Some(&mut dx) } else { None },
+                );
+                if let Some(h) = hook.as_mut() {
+                    h(epoch, idx, &dx);
+                }
+                let gn = clip_global_norm(&mut [&mut g_pi, &mut g_std], c.max_grad_norm);
+                self.pi_opt.step(&mut self.policy.net.params, &g_pi);
+                self.std_opt.step(&mut self.policy.log_std, &g_std);
+                // Value: [m, in] -> [m, 1]
+                let v = self.value.forward(&x, m, &mut self.v_cache).to_vec();
+                let mut dv = vec![0.0; m];
+                let vl = crate::nn::loss::mse(&v, &ret, c.value_coef, &mut dv);
+                g_v.fill(0.0);
+                self.value.backward(&mut self.v_cache, &dv, &mut g_v, None);
+                clip_global_norm(&mut [&mut g_v], c.max_grad_norm);
+                self.v_opt.step(&mut self.value.params, &g_v);
+
+                stats.policy_loss += s.loss;
+                stats.value_loss += vl;
+                stats.clip_frac += s.clip_frac;
+                stats.grad_norm += gn;
+                epoch_kl += s.approx_kl;
+                n_mb += 1;
+                steps += 1;
+            }
+            epoch_kl /= n_mb as f32;
+            stats.approx_kl = epoch_kl;
+            if let Some(k) = c.kl_schedule {
+                let lr = &mut self.pi_opt.config.lr;
+                if epoch_kl > 2.0 * k.target {
+                    *lr = (*lr / k.factor).max(k.min_lr);
+                } else if epoch_kl < 0.5 * k.target {
+                    *lr = (*lr * k.factor).min(k.max_lr);
+                }
+                let lr = *lr;
+                self.std_opt.config.lr = lr;
+                self.v_opt.config.lr = lr;
+            }
+        }
+        let s = steps.max(1) as f32;
+        stats.policy_loss /= s;
+        stats.value_loss /= s;
+        stats.clip_frac /= s;
+        stats.grad_norm /= s;
+        stats.entropy = gaussian_entropy(&self.policy.log_std);
+        stats.policy_lr = self.pi_opt.config.lr;
+        stats
+    }
+
+    /// The current policy learning rate (moved by the KL schedule).
+    pub fn policy_lr(&self) -> f32 {
+        self.pi_opt.config.lr
+    }
+
+    /// Adds policy and value tensors to `store`.
+    pub fn save_into(&self, store: &mut TensorStore) {
+        self.policy.save_into(store);
+        for (n, s, v) in self.value.tensors("value") {
+            store.insert(n, s, v);
+        }
+    }
+
+    /// Loads what [`Ppo::save_into`] wrote.
+    pub fn load_from(&mut self, store: &TensorStore) -> Result<()> {
+        self.policy.load_from(store)?;
+        self.value.load("value", store)
+    }
+}
+
+/// `out[j] = src[idx[j]]` for rows of width `w`.
+pub fn gather<T: Copy>(src: &[T], w: usize, idx: &[usize], out: &mut Vec<T>) {
+    out.clear();
+    for &i in idx {
+        out.extend_from_slice(&src[i * w..(i + 1) * w]);
+    }
+}
