@@ -1,0 +1,143 @@
+//! Run directories: everything a training run leaves on disk.
+//!
+//! ```text
+//! RUN_DIR/
+//!   config.toml          the full configuration of the run
+//!   metrics.csv          one row per logged iteration (header = metric names)
+//!   checkpoints/*.safetensors
+//!   summary.json         final metrics and timings
+//! ```
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+
+/// An open run directory.
+pub struct RunDir {
+    root: PathBuf,
+    metrics: Option<(BufWriter<File>, Vec<String>)>,
+}
+
+impl RunDir {
+    /// Creates `root`. An existing, non-empty directory is refused unless
+    /// `overwrite`, in which case its previous run files are removed first.
+    pub fn create(root: &Path, overwrite: bool) -> Result<Self> {
+        if root.exists() {
+            let non_empty = std::fs::read_dir(root).map_err(|e| Error::io(root, e))?.next().is_some();
+            if non_empty && !overwrite {
+                return Err(Error::Exists(root.to_path_buf()));
+            }
+            for f in ["config.toml", "metrics.csv", "summary.json"] {
+                let p = root.join(f);
+                if p.exists() {
+                    std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+                }
+            }
+            let ck = root.join("checkpoints");
+            if ck.exists() {
+                std::fs::remove_dir_all(&ck).map_err(|e| Error::io(&ck, e))?;
+            }
+        }
+        std::fs::create_dir_all(root.join("checkpoints")).map_err(|e| Error::io(root, e))?;
+        Ok(RunDir { root: root.to_path_buf(), metrics: None })
+    }
+
+    /// Opens an existing run directory for reading.
+    pub fn open(root: &Path) -> Result<Self> {
+        if !root.join("config.toml").exists() {
+            return Err(Error::format(root, "not a run directory (no config.toml)"));
+        }
+        Ok(RunDir { root: root.to_path_buf(), metrics: None })
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.root
+    }
+    /// Path of a checkpoint file.
+    pub fn checkpoint(&self, name: &str) -> PathBuf {
+        self.root.join("checkpoints").join(format!("{name}.safetensors"))
+    }
+
+    /// Writes `config.toml`.
+    pub fn write_config<T: Serialize>(&self, config: &T) -> Result<()> {
+        let p = self.root.join("config.toml");
+        let s = toml::to_string_pretty(config).map_err(|e| Error::format(&p, e.to_string()))?;
+        std::fs::write(&p, s).map_err(|e| Error::io(&p, e))
+    }
+
+    /// Reads `config.toml` back.
+    pub fn read_config<T: serde::de::DeserializeOwned>(&self) -> Result<T> {
+        let p = self.root.join("config.toml");
+        let s = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+        toml::from_str(&s).map_err(|e| Error::format(&p, e.to_string()))
+    }
+
+    /// Appends one metrics row; the first row fixes the columns.
+    pub fn log(&mut self, row: &[(&str, f64)]) -> Result<()> {
+        let p = self.root.join("metrics.csv");
+        if self.metrics.is_none() {
+            let f = File::create(&p).map_err(|e| Error::io(&p, e))?;
+            let mut w = BufWriter::new(f);
+            let names: Vec<String> = row.iter().map(|(k, _)| k.to_string()).collect();
+            writeln!(w, "{}", names.join(",")).map_err(|e| Error::io(&p, e))?;
+            self.metrics = Some((w, names));
+        }
+        let (w, names) = self.metrics.as_mut().unwrap();
+        if row.len() != names.len() || row.iter().zip(names.iter()).any(|((k, _), n)| k != n) {
+            return Err(Error::format(&p, "metrics row has different columns from the header"));
+        }
+        let line: Vec<String> = row.iter().map(|(_, v)| format!("{v}")).collect();
+        writeln!(w, "{}", line.join(",")).map_err(|e| Error::io(&p, e))?;
+        w.flush().map_err(|e| Error::io(&p, e))
+    }
+
+    /// Writes `summary.json`.
+    pub fn write_summary<T: Serialize>(&self, summary: &T) -> Result<()> {
+        let p = self.root.join("summary.json");
+        let s = serde_json::to_string_pretty(summary).map_err(|e| Error::format(&p, e.to_string()))?;
+        std::fs::write(&p, s).map_err(|e| Error::io(&p, e))
+    }
+}
+
+/// Reads a metrics CSV into `(header, rows)`.
+pub fn read_metrics(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
+    let s = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mut lines = s.lines();
+    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
+    let rows = lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap_or(f64::NAN)).collect())
+        .collect();
+    Ok((header, rows))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_dir_refuses_to_overwrite_and_logs_csv() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path().join("run");
+        let mut rd = RunDir::create(&root, false).unwrap();
+        rd.write_config(&serde_json::json!({"a": 1})).unwrap();
+        rd.log(&[("it", 0.0), ("x", 1.5)]).unwrap();
+        rd.log(&[("it", 1.0), ("x", 2.5)]).unwrap();
+        assert!(rd.log(&[("it", 2.0)]).is_err());
+        drop(rd);
+        let (h, rows) = read_metrics(&root.join("metrics.csv")).unwrap();
+        assert_eq!(h, vec!["it", "x"]);
+        assert_eq!(rows, vec![vec![0.0, 1.5], vec![1.0, 2.5]]);
+        assert!(matches!(RunDir::create(&root, false), Err(Error::Exists(_))));
+        std::fs::write(root.join("notes.txt"), "mine").unwrap();
+        RunDir::create(&root, true).unwrap();
+        // a file the user put there survives --force
+        assert!(root.join("notes.txt").exists());
+        assert!(!root.join("metrics.csv").exists());
+    }
+}
