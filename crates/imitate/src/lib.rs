@@ -7,10 +7,12 @@
 //! behaviour modes), [`data`] (demonstrations), [`nn`] (networks), [`rl`]
 //! (PPO), and [`experiment`] (configs and run directories).
 
+pub mod algos;
 pub mod data;
 pub mod env;
 pub mod error;
 pub mod experiment;
+pub mod metrics;
 pub mod nn;
 pub mod rl;
 pub mod rng;

@@ -44,7 +44,10 @@ impl DemoConfig {
             return Err(Error::config("per_mode", "must be at least 1"));
         }
         if !(self.imbalance_ratio >= 1.0 && self.imbalance_ratio.is_finite()) {
-            return Err(Error::config("imbalance_ratio", "must be a finite number >= 1"));
+            return Err(Error::config(
+                "imbalance_ratio",
+                "must be a finite number >= 1",
+            ));
         }
         if !(0.0..=1.0).contains(&self.label_fraction) {
             return Err(Error::config("label_fraction", "must lie in [0, 1]"));
@@ -65,7 +68,11 @@ pub fn imbalance_factors(k: usize, ratio: f64) -> Vec<f64> {
     let mut out = Vec::with_capacity(k);
     for g in 0..groups {
         let size = base + usize::from(g < extra);
-        let f = if groups == 1 { 1.0 } else { ratio.powf(-(g as f64) / (groups - 1) as f64) };
+        let f = if groups == 1 {
+            1.0
+        } else {
+            ratio.powf(-(g as f64) / (groups - 1) as f64)
+        };
         out.extend(std::iter::repeat_n(f, size));
     }
     out
@@ -94,7 +101,16 @@ pub fn collect_expert(
             expert.act(&obs, mode, &mut rng, &mut act);
             act.iter_mut().for_each(|a| *a = a.clamp(-1.0, 1.0));
             let r = env.step(&act, &mut next);
-            out.push(&obs, &act, &next, ep, r.done(), -1, mode as i64, Split::HeldBack);
+            out.push(
+                &obs,
+                &act,
+                &next,
+                ep,
+                r.done(),
+                -1,
+                mode as i64,
+                Split::HeldBack,
+            );
             std::mem::swap(&mut obs, &mut next);
             if r.done() || out.len() >= rows {
                 break;
@@ -126,10 +142,19 @@ pub fn build_demo_set(
         next_episode = pool.episode.last().map_or(next_episode, |e| e + 1);
         let keep = ((factors[mode] * cfg.per_mode as f64).round() as usize).max(1);
         kept.push(keep);
-        pool.split[..keep].iter_mut().for_each(|s| *s = Split::Unlabeled as u8);
+        pool.split[..keep]
+            .iter_mut()
+            .for_each(|s| *s = Split::Unlabeled as u8);
         data.extend(&pool);
         if n_labeled > 0 {
-            let mut lab = collect_expert(env, expert, mode, n_labeled, child_seed(seed, 0xABCD), next_episode);
+            let mut lab = collect_expert(
+                env,
+                expert,
+                mode,
+                n_labeled,
+                child_seed(seed, 0xABCD),
+                next_episode,
+            );
             next_episode = lab.episode.last().map_or(next_episode, |e| e + 1);
             lab.split.iter_mut().for_each(|s| *s = Split::Labeled as u8);
             lab.label.iter_mut().for_each(|l| *l = mode as i64);
@@ -144,7 +169,13 @@ pub fn build_demo_set(
         "unlabeled_per_mode": kept,
         "labeled_per_mode": n_labeled,
     });
-    Ok(DemoSet { env_id: spec.id.clone(), env_params: spec.params.clone(), num_modes: k, data, info })
+    Ok(DemoSet {
+        env_id: spec.id.clone(),
+        env_params: spec.params.clone(),
+        num_modes: k,
+        data,
+        info,
+    })
 }
 
 #[cfg(test)]
@@ -154,9 +185,16 @@ mod tests {
 
     #[test]
     fn factors_match_the_authors_grouping() {
-        let r = |v: Vec<f64>| v.iter().map(|x| (x * 1000.0).round() / 1000.0).collect::<Vec<_>>();
+        let r = |v: Vec<f64>| {
+            v.iter()
+                .map(|x| (x * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>()
+        };
         assert_eq!(r(imbalance_factors(4, 20.0)), vec![1.0, 1.0, 0.224, 0.05]);
-        assert_eq!(r(imbalance_factors(6, 20.0)), vec![1.0, 1.0, 0.224, 0.224, 0.05, 0.05]);
+        assert_eq!(
+            r(imbalance_factors(6, 20.0)),
+            vec![1.0, 1.0, 0.224, 0.224, 0.05, 0.05]
+        );
         assert_eq!(r(imbalance_factors(3, 20.0)), vec![1.0, 0.224, 0.05]);
         assert_eq!(r(imbalance_factors(2, 20.0)), vec![1.0, 0.05]);
         assert_eq!(imbalance_factors(1, 20.0), vec![1.0]);
@@ -166,13 +204,21 @@ mod tests {
     fn demo_set_has_the_paper_split_and_round_trips() {
         let mut env = make("trajectory2d", None).unwrap();
         let mut ex = make_expert(env.spec()).unwrap();
-        let cfg = DemoConfig { per_mode: 1000, ..Default::default() };
+        let cfg = DemoConfig {
+            per_mode: 1000,
+            ..Default::default()
+        };
         let set = build_demo_set(env.as_mut(), ex.as_mut(), &cfg, &mut |_, _| {}).unwrap();
         assert_eq!(set.counts(Split::Unlabeled), vec![1000, 1000, 224, 50]);
         assert_eq!(set.counts(Split::Labeled), vec![10; 4]);
         let lab = set.data.of_split(Split::Labeled);
         assert!(lab.label.iter().zip(&lab.mode).all(|(l, m)| l == m));
-        assert!(set.data.of_split(Split::Unlabeled).label.iter().all(|&l| l == -1));
+        assert!(set
+            .data
+            .of_split(Split::Unlabeled)
+            .label
+            .iter()
+            .all(|&l| l == -1));
 
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("d.npz");
@@ -190,11 +236,16 @@ mod tests {
     #[test]
     fn missing_and_broken_files_are_clear_errors() {
         let dir = tempfile::tempdir().unwrap();
-        let err = DemoSet::load(&dir.path().join("nope.npz")).unwrap_err().to_string();
+        let err = DemoSet::load(&dir.path().join("nope.npz"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("nope.npz"), "{err}");
         let p = dir.path().join("bad.npz");
         let mut m = std::collections::BTreeMap::new();
-        m.insert("obs".to_string(), crate::data::npz::Array::f32(vec![1, 1], vec![f32::NAN]));
+        m.insert(
+            "obs".to_string(),
+            crate::data::npz::Array::f32(vec![1, 1], vec![f32::NAN]),
+        );
         crate::data::npz::write_npz(&p, &m).unwrap();
         let err = DemoSet::load(&p).unwrap_err().to_string();
         assert!(err.contains("missing key"), "{err}");

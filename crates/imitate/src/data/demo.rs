@@ -83,8 +83,22 @@ impl Transitions {
 
     /// Appends one row.
     #[allow(clippy::too_many_arguments)]
-    pub fn push(&mut self, obs: &[f32], action: &[f32], next_obs: &[f32], episode: i64, done: bool, label: i64, mode: i64, split: Split) {
-        assert!(obs.len() == self.obs_dim && next_obs.len() == self.obs_dim && action.len() == self.act_dim);
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        action: &[f32],
+        next_obs: &[f32],
+        episode: i64,
+        done: bool,
+        label: i64,
+        mode: i64,
+        split: Split,
+    ) {
+        assert!(
+            obs.len() == self.obs_dim
+                && next_obs.len() == self.obs_dim
+                && action.len() == self.act_dim
+        );
         self.obs.extend_from_slice(obs);
         self.actions.extend_from_slice(action);
         self.next_obs.extend_from_slice(next_obs);
@@ -114,8 +128,10 @@ impl Transitions {
         let (d, a) = (self.obs_dim, self.act_dim);
         for &i in idx {
             out.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
-            out.actions.extend_from_slice(&self.actions[i * a..(i + 1) * a]);
-            out.next_obs.extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
+            out.actions
+                .extend_from_slice(&self.actions[i * a..(i + 1) * a]);
+            out.next_obs
+                .extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
             out.episode.push(self.episode[i]);
             out.done.push(self.done[i]);
             out.label.push(self.label[i]);
@@ -127,7 +143,9 @@ impl Transitions {
 
     /// Rows belonging to `split`.
     pub fn of_split(&self, split: Split) -> Transitions {
-        let idx: Vec<usize> = (0..self.len()).filter(|&i| self.split[i] == split as u8).collect();
+        let idx: Vec<usize> = (0..self.len())
+            .filter(|&i| self.split[i] == split as u8)
+            .collect();
         self.select(&idx)
     }
 
@@ -149,7 +167,11 @@ impl Transitions {
                 return Err(format!("`{what}` has {got} values, expected {want}"));
             }
         }
-        for (what, xs) in [("obs", &self.obs), ("actions", &self.actions), ("next_obs", &self.next_obs)] {
+        for (what, xs) in [
+            ("obs", &self.obs),
+            ("actions", &self.actions),
+            ("next_obs", &self.next_obs),
+        ] {
             check_finite(what, xs).map_err(|e| e.to_string())?;
         }
         let k = num_modes as i64;
@@ -182,9 +204,12 @@ pub struct DemoSet {
 }
 
 fn take(arrays: &mut BTreeMap<String, Array>, key: &str, path: &Path) -> Result<Array> {
-    arrays
-        .remove(key)
-        .ok_or_else(|| Error::format(path, format!("missing key `{key}` (see the format table in imitate::data::demo)")))
+    arrays.remove(key).ok_or_else(|| {
+        Error::format(
+            path,
+            format!("missing key `{key}` (see the format table in imitate::data::demo)"),
+        )
+    })
 }
 
 fn f32s(a: Array, key: &str, width: usize, n: usize, path: &Path) -> Result<Vec<f32>> {
@@ -196,7 +221,10 @@ fn f32s(a: Array, key: &str, width: usize, n: usize, path: &Path) -> Result<Vec<
             expected: format!("[{n}, {width}]"),
             got: format!("{:?}", a.shape),
         }),
-        _ => Err(Error::format(path, format!("`{key}` must be a float array"))),
+        _ => Err(Error::format(
+            path,
+            format!("`{key}` must be a float array"),
+        )),
     }
 }
 
@@ -212,7 +240,10 @@ fn i64s(a: Array, key: &str, n: usize, path: &Path) -> Result<Vec<i64>> {
         ArrayData::I64(v) => Ok(v),
         ArrayData::U8(v) => Ok(v.into_iter().map(|x| x as i64).collect()),
         ArrayData::Bool(v) => Ok(v.into_iter().map(|x| x as i64).collect()),
-        _ => Err(Error::format(path, format!("`{key}` must be an integer array"))),
+        _ => Err(Error::format(
+            path,
+            format!("`{key}` must be an integer array"),
+        )),
     }
 }
 
@@ -229,7 +260,9 @@ impl DemoSet {
         if path.exists() && !overwrite {
             return Err(Error::Exists(path.to_path_buf()));
         }
-        self.data.validate(self.num_modes).map_err(|m| Error::format(path, m))?;
+        self.data
+            .validate(self.num_modes)
+            .map_err(|m| Error::format(path, m))?;
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
@@ -237,15 +270,24 @@ impl DemoSet {
         let n = d.len();
         let mut m = BTreeMap::new();
         m.insert("obs".into(), Array::f32(vec![n, d.obs_dim], d.obs.clone()));
-        m.insert("actions".into(), Array::f32(vec![n, d.act_dim], d.actions.clone()));
-        m.insert("next_obs".into(), Array::f32(vec![n, d.obs_dim], d.next_obs.clone()));
+        m.insert(
+            "actions".into(),
+            Array::f32(vec![n, d.act_dim], d.actions.clone()),
+        );
+        m.insert(
+            "next_obs".into(),
+            Array::f32(vec![n, d.obs_dim], d.next_obs.clone()),
+        );
         m.insert("episode".into(), Array::i64(d.episode.clone()));
         m.insert("done".into(), Array::bool(d.done.clone()));
         m.insert("label".into(), Array::i64(d.label.clone()));
         m.insert("mode".into(), Array::i64(d.mode.clone()));
         m.insert("split".into(), Array::u8(d.split.clone()));
         m.insert("env_id".into(), Array::string(self.env_id.clone()));
-        m.insert("env_params".into(), Array::string(self.env_params.to_string()));
+        m.insert(
+            "env_params".into(),
+            Array::string(self.env_params.to_string()),
+        );
         m.insert("info".into(), Array::string(self.info.to_string()));
         m.insert("format_version".into(), Array::i64(vec![1]));
         m.insert("num_modes".into(), Array::i64(vec![self.num_modes as i64]));
@@ -258,15 +300,26 @@ impl DemoSet {
     /// Reads and validates a file.
     pub fn load(path: &Path) -> Result<Self> {
         let mut a = read_npz(path)?;
-        let version = i64s(take(&mut a, "format_version", path)?, "format_version", 1, path)?;
+        let version = i64s(
+            take(&mut a, "format_version", path)?,
+            "format_version",
+            1,
+            path,
+        )?;
         if version != [1] {
-            return Err(Error::format(path, format!("unsupported format_version {version:?} (this build reads 1)")));
+            return Err(Error::format(
+                path,
+                format!("unsupported format_version {version:?} (this build reads 1)"),
+            ));
         }
         let env_id = string(take(&mut a, "env_id", path)?, "env_id", path)?;
         let params_s = string(take(&mut a, "env_params", path)?, "env_params", path)?;
-        let env_params = serde_json::from_str(&params_s).map_err(|e| Error::format(path, format!("env_params is not JSON: {e}")))?;
+        let env_params = serde_json::from_str(&params_s)
+            .map_err(|e| Error::format(path, format!("env_params is not JSON: {e}")))?;
         let info = match a.remove("info") {
-            Some(x) => serde_json::from_str(&string(x, "info", path)?).unwrap_or(serde_json::Value::Null),
+            Some(x) => {
+                serde_json::from_str(&string(x, "info", path)?).unwrap_or(serde_json::Value::Null)
+            }
             None => serde_json::Value::Null,
         };
         let num_modes = i64s(take(&mut a, "num_modes", path)?, "num_modes", 1, path)?[0];
@@ -275,25 +328,52 @@ impl DemoSet {
         }
         let obs = take(&mut a, "obs", path)?;
         if obs.shape.len() != 2 {
-            return Err(Error::Shape { what: format!("{} key `obs`", path.display()), expected: "[N, obs_dim]".into(), got: format!("{:?}", obs.shape) });
+            return Err(Error::Shape {
+                what: format!("{} key `obs`", path.display()),
+                expected: "[N, obs_dim]".into(),
+                got: format!("{:?}", obs.shape),
+            });
         }
         let (n, obs_dim) = (obs.shape[0], obs.shape[1]);
         let actions = take(&mut a, "actions", path)?;
-        let act_dim = if actions.shape.len() == 2 { actions.shape[1] } else { 0 };
+        let act_dim = if actions.shape.len() == 2 {
+            actions.shape[1]
+        } else {
+            0
+        };
         let data = Transitions {
             obs_dim,
             act_dim,
             obs: f32s(obs, "obs", obs_dim, n, path)?,
             actions: f32s(actions, "actions", act_dim.max(1), n, path)?,
-            next_obs: f32s(take(&mut a, "next_obs", path)?, "next_obs", obs_dim, n, path)?,
+            next_obs: f32s(
+                take(&mut a, "next_obs", path)?,
+                "next_obs",
+                obs_dim,
+                n,
+                path,
+            )?,
             episode: i64s(take(&mut a, "episode", path)?, "episode", n, path)?,
-            done: i64s(take(&mut a, "done", path)?, "done", n, path)?.into_iter().map(|x| x != 0).collect(),
+            done: i64s(take(&mut a, "done", path)?, "done", n, path)?
+                .into_iter()
+                .map(|x| x != 0)
+                .collect(),
             label: i64s(take(&mut a, "label", path)?, "label", n, path)?,
             mode: i64s(take(&mut a, "mode", path)?, "mode", n, path)?,
-            split: i64s(take(&mut a, "split", path)?, "split", n, path)?.into_iter().map(|x| x.clamp(0, 255) as u8).collect(),
+            split: i64s(take(&mut a, "split", path)?, "split", n, path)?
+                .into_iter()
+                .map(|x| x.clamp(0, 255) as u8)
+                .collect(),
         };
-        data.validate(num_modes as usize).map_err(|m| Error::format(path, m))?;
-        Ok(DemoSet { env_id, env_params, num_modes: num_modes as usize, data, info })
+        data.validate(num_modes as usize)
+            .map_err(|m| Error::format(path, m))?;
+        Ok(DemoSet {
+            env_id,
+            env_params,
+            num_modes: num_modes as usize,
+            data,
+            info,
+        })
     }
 
     /// Loads a file and checks that it was made for the env described by `spec`
@@ -307,7 +387,11 @@ impl DemoSet {
     /// Errors unless the set matches `spec`.
     pub fn check_env(&self, path: &Path, spec: &EnvSpec) -> Result<()> {
         if self.env_id != spec.id {
-            return Err(Error::EnvMismatch { path: path.into(), expected: spec.id.clone(), found: self.env_id.clone() });
+            return Err(Error::EnvMismatch {
+                path: path.into(),
+                expected: spec.id.clone(),
+                found: self.env_id.clone(),
+            });
         }
         if self.env_params != spec.params {
             return Err(Error::EnvMismatch {
@@ -316,11 +400,17 @@ impl DemoSet {
                 found: format!("{} with {}", self.env_id, self.env_params),
             });
         }
-        if self.data.obs_dim != spec.obs_dim || self.data.act_dim != spec.act_dim || self.num_modes != spec.num_modes {
+        if self.data.obs_dim != spec.obs_dim
+            || self.data.act_dim != spec.act_dim
+            || self.num_modes != spec.num_modes
+        {
             return Err(Error::Shape {
                 what: format!("{}: obs/act/modes", path.display()),
                 expected: format!("{}/{}/{}", spec.obs_dim, spec.act_dim, spec.num_modes),
-                got: format!("{}/{}/{}", self.data.obs_dim, self.data.act_dim, self.num_modes),
+                got: format!(
+                    "{}/{}/{}",
+                    self.data.obs_dim, self.data.act_dim, self.num_modes
+                ),
             });
         }
         Ok(())

@@ -38,23 +38,38 @@ pub struct Array {
 impl Array {
     /// A 1-d or 2-d f32 array.
     pub fn f32(shape: Vec<usize>, v: Vec<f32>) -> Self {
-        Array { shape, data: ArrayData::F32(v) }
+        Array {
+            shape,
+            data: ArrayData::F32(v),
+        }
     }
     /// A 1-d i64 array.
     pub fn i64(v: Vec<i64>) -> Self {
-        Array { shape: vec![v.len()], data: ArrayData::I64(v) }
+        Array {
+            shape: vec![v.len()],
+            data: ArrayData::I64(v),
+        }
     }
     /// A 1-d bool array.
     pub fn bool(v: Vec<bool>) -> Self {
-        Array { shape: vec![v.len()], data: ArrayData::Bool(v) }
+        Array {
+            shape: vec![v.len()],
+            data: ArrayData::Bool(v),
+        }
     }
     /// A 1-d u8 array.
     pub fn u8(v: Vec<u8>) -> Self {
-        Array { shape: vec![v.len()], data: ArrayData::U8(v) }
+        Array {
+            shape: vec![v.len()],
+            data: ArrayData::U8(v),
+        }
     }
     /// A 0-d string.
     pub fn string(s: impl Into<String>) -> Self {
-        Array { shape: vec![], data: ArrayData::Str(s.into()) }
+        Array {
+            shape: vec![],
+            data: ArrayData::Str(s.into()),
+        }
     }
 
     fn descr(&self) -> String {
@@ -74,7 +89,11 @@ impl Array {
             1 => format!("({},)", self.shape[0]),
             _ => format!(
                 "({})",
-                self.shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+                self.shape
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
         };
         let mut header = format!(
@@ -91,12 +110,17 @@ impl Array {
         out.extend_from_slice(&(header.len() as u16).to_le_bytes());
         out.extend_from_slice(header.as_bytes());
         match &self.data {
-            ArrayData::F32(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
-            ArrayData::I64(v) => v.iter().for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
+            ArrayData::F32(v) => v
+                .iter()
+                .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
+            ArrayData::I64(v) => v
+                .iter()
+                .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
             ArrayData::Bool(v) => out.extend(v.iter().map(|&b| b as u8)),
             ArrayData::U8(v) => out.extend_from_slice(v),
             ArrayData::Str(s) => {
-                s.chars().for_each(|c| out.extend_from_slice(&(c as u32).to_le_bytes()));
+                s.chars()
+                    .for_each(|c| out.extend_from_slice(&(c as u32).to_le_bytes()));
                 if s.is_empty() {
                     out.extend_from_slice(&[0; 4]);
                 }
@@ -116,7 +140,10 @@ impl Array {
                 if bytes.len() < 12 {
                     return Err(format!("`{name}`: truncated header"));
                 }
-                (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
+                (
+                    u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+                    12,
+                )
             }
             v => return Err(format!("`{name}`: unsupported .npy version {v}")),
         };
@@ -126,7 +153,10 @@ impl Array {
             let i = header
                 .find(&format!("'{key}'"))
                 .ok_or(format!("`{name}`: header lacks '{key}'"))?;
-            Ok(header[i + key.len() + 2..].trim_start().trim_start_matches(':').trim_start())
+            Ok(header[i + key.len() + 2..]
+                .trim_start()
+                .trim_start_matches(':')
+                .trim_start())
         };
         let descr_s = field("descr")?;
         let descr = descr_s
@@ -136,7 +166,9 @@ impl Array {
             .unwrap_or("")
             .to_string();
         if field("fortran_order")?.starts_with("True") {
-            return Err(format!("`{name}`: Fortran-ordered arrays are not supported"));
+            return Err(format!(
+                "`{name}`: Fortran-ordered arrays are not supported"
+            ));
         }
         let shape_s = field("shape")?;
         let inner = shape_s
@@ -147,13 +179,18 @@ impl Array {
             .split(',')
             .map(str::trim)
             .filter(|s| !s.is_empty())
-            .map(|s| s.parse::<usize>().map_err(|_| format!("`{name}`: bad shape `{inner}`")))
+            .map(|s| {
+                s.parse::<usize>()
+                    .map_err(|_| format!("`{name}`: bad shape `{inner}`"))
+            })
             .collect::<std::result::Result<Vec<_>, _>>()?;
         let n: usize = shape.iter().product();
         let body = &bytes[start + hlen..];
         let need = |w: usize| -> std::result::Result<(), String> {
             if body.len() < n * w {
-                Err(format!("`{name}`: data is shorter than its shape {shape:?}"))
+                Err(format!(
+                    "`{name}`: data is shorter than its shape {shape:?}"
+                ))
             } else {
                 Ok(())
             }
@@ -161,22 +198,38 @@ impl Array {
         let data = match descr.as_str() {
             "<f4" => {
                 need(4)?;
-                ArrayData::F32(body[..n * 4].chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+                ArrayData::F32(
+                    body[..n * 4]
+                        .chunks_exact(4)
+                        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                        .collect(),
+                )
             }
             "<f8" => {
                 need(8)?;
                 ArrayData::F32(
-                    body[..n * 8].chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32).collect(),
+                    body[..n * 8]
+                        .chunks_exact(8)
+                        .map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32)
+                        .collect(),
                 )
             }
             "<i8" => {
                 need(8)?;
-                ArrayData::I64(body[..n * 8].chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap())).collect())
+                ArrayData::I64(
+                    body[..n * 8]
+                        .chunks_exact(8)
+                        .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
+                        .collect(),
+                )
             }
             "<i4" => {
                 need(4)?;
                 ArrayData::I64(
-                    body[..n * 4].chunks_exact(4).map(|c| i32::from_le_bytes(c.try_into().unwrap()) as i64).collect(),
+                    body[..n * 4]
+                        .chunks_exact(4)
+                        .map(|c| i32::from_le_bytes(c.try_into().unwrap()) as i64)
+                        .collect(),
                 )
             }
             "|b1" => {
@@ -188,7 +241,9 @@ impl Array {
                 ArrayData::U8(body[..n].to_vec())
             }
             d if d.starts_with("<U") => {
-                let w: usize = d[2..].parse().map_err(|_| format!("`{name}`: bad dtype {d}"))?;
+                let w: usize = d[2..]
+                    .parse()
+                    .map_err(|_| format!("`{name}`: bad dtype {d}"))?;
                 if n != 1 {
                     return Err(format!("`{name}`: only scalar strings are supported"));
                 }
@@ -217,9 +272,11 @@ pub fn write_npz(path: &Path, arrays: &BTreeMap<String, Array>) -> Result<()> {
     for (name, arr) in arrays {
         zip.start_file(format!("{name}.npy"), opts)
             .map_err(|e| Error::format(path, e.to_string()))?;
-        zip.write_all(&arr.to_npy()).map_err(|e| Error::io(path, e))?;
+        zip.write_all(&arr.to_npy())
+            .map_err(|e| Error::io(path, e))?;
     }
-    zip.finish().map_err(|e| Error::format(path, e.to_string()))?;
+    zip.finish()
+        .map_err(|e| Error::format(path, e.to_string()))?;
     Ok(())
 }
 
@@ -251,7 +308,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("x.npz");
         let mut m = BTreeMap::new();
-        m.insert("a".into(), Array::f32(vec![2, 3], vec![1.0, 2.0, 3.0, 4.0, 5.0, -6.5]));
+        m.insert(
+            "a".into(),
+            Array::f32(vec![2, 3], vec![1.0, 2.0, 3.0, 4.0, 5.0, -6.5]),
+        );
         m.insert("b".into(), Array::i64(vec![-1, 0, 7]));
         m.insert("c".into(), Array::bool(vec![true, false]));
         m.insert("d".into(), Array::u8(vec![0, 2]));
@@ -279,6 +339,8 @@ mod tests {
         let a = Array::from_npy(&raw, "x").unwrap();
         assert_eq!(a.data, ArrayData::F32(vec![1.5, -2.0]));
         assert!(Array::from_npy(b"garbage", "x").is_err());
-        assert!(Array::from_npy(&raw[..raw.len() - 3], "x").unwrap_err().contains("shorter"));
+        assert!(Array::from_npy(&raw[..raw.len() - 3], "x")
+            .unwrap_err()
+            .contains("shorter"));
     }
 }

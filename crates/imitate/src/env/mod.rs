@@ -141,7 +141,12 @@ pub fn merge_json<T: Serialize + serde::de::DeserializeOwned>(
                 obj.insert(k.clone(), val.clone());
             }
         }
-        _ => return Err(Error::config("env.params", "expected a table of parameters")),
+        _ => {
+            return Err(Error::config(
+                "env.params",
+                "expected a table of parameters",
+            ))
+        }
     }
     serde_json::from_value(v).map_err(|e| Error::config("env.params", e.to_string()))
 }

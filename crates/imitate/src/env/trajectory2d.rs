@@ -5,7 +5,8 @@
 //! counter-clockwise above the x-axis, half clockwise below it, with radii
 //! 5, 10, 15, ... (K = 4 gives the four circles of the paper's Figure 1:
 //! centres (0,5), (0,10), (0,-5), (0,-10)). The evaluation reward of a step is
-//! `-| |p - centre_k| - radius_k |`: zero exactly on the mode's circle.
+//! `-| |p - centre_k| - radius_k |`: zero exactly on the mode's circle. The
+//! training reward is zero: the task has no mode-independent reward.
 //!
 //! Two variants share the modes and the reward:
 //! - [`Variant::Paper`] (default), as the paper's text describes it: the action
@@ -232,10 +233,11 @@ impl Env for Trajectory2d {
         *self.hist.last_mut().unwrap() = self.pos;
         self.t += 1;
         self.write_obs(obs);
-        let r = circle_reward(&self.cfg, self.mode, self.pos) as f32;
         StepResult {
-            reward: r,
-            eval_reward: r,
+            // No mode-independent task reward exists here; a mode-specific one
+            // would leak the label to the learner.
+            reward: 0.0,
+            eval_reward: circle_reward(&self.cfg, self.mode, self.pos) as f32,
             terminated: false,
             truncated: self.t >= self.cfg.max_steps,
         }
@@ -349,7 +351,11 @@ mod tests {
             let ends: Vec<[f32; 2]> = (0..4)
                 .map(|k| {
                     let (mean_r, end) = run_expert(cfg.clone(), k);
-                    assert!(mean_r > -0.05, "{:?} mode {k}: mean reward {mean_r}", cfg.variant);
+                    assert!(
+                        mean_r > -0.05,
+                        "{:?} mode {k}: mean reward {mean_r}",
+                        cfg.variant
+                    );
                     end
                 })
                 .collect();

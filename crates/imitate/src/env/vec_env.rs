@@ -15,6 +15,8 @@ pub struct VecEnv {
     /// (rows of envs that did not finish hold their current observation).
     final_obs: Vec<f32>,
     results: Vec<StepResult>,
+    /// Position (see [`Env::position`]) after the last step, before any reset; NaN if none.
+    final_pos: Vec<[f32; 2]>,
     /// Mode forced at each env's next reset (`None`: drawn from the seed).
     pub reset_modes: Vec<Option<usize>>,
     seed: u64,
@@ -33,6 +35,7 @@ impl VecEnv {
             obs: vec![0.0; n * spec.obs_dim],
             final_obs: vec![0.0; n * spec.obs_dim],
             results: vec![StepResult::default(); n],
+            final_pos: vec![[f32::NAN; 2]; n],
             reset_modes: vec![None; n],
             episodes: vec![0; n],
             envs,
@@ -62,6 +65,10 @@ impl VecEnv {
     pub fn final_obs(&self) -> &[f32] {
         &self.final_obs
     }
+    /// Positions after the last step, before auto-resets `[n]`.
+    pub fn final_positions(&self) -> &[[f32; 2]] {
+        &self.final_pos
+    }
     /// The env at `i` (for its mode or position).
     pub fn env(&self, i: usize) -> &dyn Env {
         self.envs[i].as_ref()
@@ -85,13 +92,18 @@ impl VecEnv {
     /// are reset (their last observation goes to `final_obs`).
     pub fn step(&mut self, actions: &[f32]) -> &[StepResult] {
         let (d, a) = (self.spec.obs_dim, self.spec.act_dim);
-        assert_eq!(actions.len(), self.envs.len() * a, "actions: [n_envs, act_dim]");
+        assert_eq!(
+            actions.len(),
+            self.envs.len() * a,
+            "actions: [n_envs, act_dim]"
+        );
         let seed = self.seed;
         let chunk = self.envs.len().div_ceil(self.threads.max(1));
         let work = |base: usize,
                     envs: &mut [Box<dyn Env>],
                     obs: &mut [f32],
                     fin: &mut [f32],
+                    fpos: &mut [[f32; 2]],
                     res: &mut [StepResult],
                     eps: &mut [u64],
                     modes: &[Option<usize>]| {
@@ -99,6 +111,7 @@ impl VecEnv {
                 let o = &mut obs[j * d..(j + 1) * d];
                 let r = envs[j].step(&actions[(base + j) * a..(base + j + 1) * a], o);
                 fin[j * d..(j + 1) * d].copy_from_slice(o);
+                fpos[j] = envs[j].position().unwrap_or([f32::NAN; 2]);
                 if r.done() {
                     let s = Self::next_seed(seed, base + j, &mut eps[j]);
                     envs[j].reset(s, modes[j], o);
@@ -112,6 +125,7 @@ impl VecEnv {
                 &mut self.envs,
                 &mut self.obs,
                 &mut self.final_obs,
+                &mut self.final_pos,
                 &mut self.results,
                 &mut self.episodes,
                 &self.reset_modes,
@@ -123,13 +137,14 @@ impl VecEnv {
                     .chunks_mut(chunk)
                     .zip(self.obs.chunks_mut(chunk * d))
                     .zip(self.final_obs.chunks_mut(chunk * d))
+                    .zip(self.final_pos.chunks_mut(chunk))
                     .zip(self.results.chunks_mut(chunk))
                     .zip(self.episodes.chunks_mut(chunk))
                     .zip(self.reset_modes.chunks(chunk))
                     .enumerate();
-                for (ci, (((((e, o), f), r), ep), m)) in parts {
+                for (ci, ((((((e, o), f), fp), r), ep), m)) in parts {
                     let work = &work;
-                    s.spawn(move || work(ci * chunk, e, o, f, r, ep, m));
+                    s.spawn(move || work(ci * chunk, e, o, f, fp, r, ep, m));
                 }
             });
         }

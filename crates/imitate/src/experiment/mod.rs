@@ -27,7 +27,10 @@ impl RunDir {
     /// `overwrite`, in which case its previous run files are removed first.
     pub fn create(root: &Path, overwrite: bool) -> Result<Self> {
         if root.exists() {
-            let non_empty = std::fs::read_dir(root).map_err(|e| Error::io(root, e))?.next().is_some();
+            let non_empty = std::fs::read_dir(root)
+                .map_err(|e| Error::io(root, e))?
+                .next()
+                .is_some();
             if non_empty && !overwrite {
                 return Err(Error::Exists(root.to_path_buf()));
             }
@@ -43,7 +46,10 @@ impl RunDir {
             }
         }
         std::fs::create_dir_all(root.join("checkpoints")).map_err(|e| Error::io(root, e))?;
-        Ok(RunDir { root: root.to_path_buf(), metrics: None })
+        Ok(RunDir {
+            root: root.to_path_buf(),
+            metrics: None,
+        })
     }
 
     /// Opens an existing run directory for reading.
@@ -51,7 +57,10 @@ impl RunDir {
         if !root.join("config.toml").exists() {
             return Err(Error::format(root, "not a run directory (no config.toml)"));
         }
-        Ok(RunDir { root: root.to_path_buf(), metrics: None })
+        Ok(RunDir {
+            root: root.to_path_buf(),
+            metrics: None,
+        })
     }
 
     /// The directory.
@@ -60,7 +69,9 @@ impl RunDir {
     }
     /// Path of a checkpoint file.
     pub fn checkpoint(&self, name: &str) -> PathBuf {
-        self.root.join("checkpoints").join(format!("{name}.safetensors"))
+        self.root
+            .join("checkpoints")
+            .join(format!("{name}.safetensors"))
     }
 
     /// Writes `config.toml`.
@@ -89,7 +100,10 @@ impl RunDir {
         }
         let (w, names) = self.metrics.as_mut().unwrap();
         if row.len() != names.len() || row.iter().zip(names.iter()).any(|((k, _), n)| k != n) {
-            return Err(Error::format(&p, "metrics row has different columns from the header"));
+            return Err(Error::format(
+                &p,
+                "metrics row has different columns from the header",
+            ));
         }
         let line: Vec<String> = row.iter().map(|(_, v)| format!("{v}")).collect();
         writeln!(w, "{}", line.join(",")).map_err(|e| Error::io(&p, e))?;
@@ -99,7 +113,8 @@ impl RunDir {
     /// Writes `summary.json`.
     pub fn write_summary<T: Serialize>(&self, summary: &T) -> Result<()> {
         let p = self.root.join("summary.json");
-        let s = serde_json::to_string_pretty(summary).map_err(|e| Error::format(&p, e.to_string()))?;
+        let s =
+            serde_json::to_string_pretty(summary).map_err(|e| Error::format(&p, e.to_string()))?;
         std::fs::write(&p, s).map_err(|e| Error::io(&p, e))
     }
 }
@@ -108,10 +123,19 @@ impl RunDir {
 pub fn read_metrics(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
     let s = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let mut lines = s.lines();
-    let header: Vec<String> = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(str::to_string)
+        .collect();
     let rows = lines
         .filter(|l| !l.trim().is_empty())
-        .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap_or(f64::NAN)).collect())
+        .map(|l| {
+            l.split(',')
+                .map(|x| x.parse::<f64>().unwrap_or(f64::NAN))
+                .collect()
+        })
         .collect();
     Ok((header, rows))
 }
@@ -133,7 +157,10 @@ mod tests {
         let (h, rows) = read_metrics(&root.join("metrics.csv")).unwrap();
         assert_eq!(h, vec!["it", "x"]);
         assert_eq!(rows, vec![vec![0.0, 1.5], vec![1.0, 2.5]]);
-        assert!(matches!(RunDir::create(&root, false), Err(Error::Exists(_))));
+        assert!(matches!(
+            RunDir::create(&root, false),
+            Err(Error::Exists(_))
+        ));
         std::fs::write(root.join("notes.txt"), "mine").unwrap();
         RunDir::create(&root, true).unwrap();
         // a file the user put there survives --force

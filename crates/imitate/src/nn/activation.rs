@@ -20,41 +20,68 @@ pub enum Activation {
     Identity,
 }
 
+macro_rules! tanh_body {
+    ($x:expr, $fma:expr) => {{
+        const A1: f32 = 4.893_524_6e-3;
+        const A3: f32 = 6.372_619_3e-4;
+        const A5: f32 = 1.485_722_4e-5;
+        const A7: f32 = 5.122_297e-8;
+        const A9: f32 = -8.604_672e-11;
+        const A11: f32 = 2.000_188e-13;
+        const A13: f32 = -2.760_768_5e-16;
+        const B0: f32 = 4.893_525e-3;
+        const B2: f32 = 2.268_434_6e-3;
+        const B4: f32 = 1.185_347_1e-4;
+        const B6: f32 = 1.198_258_4e-6;
+        const CLAMP: f32 = 7.905_311;
+        let fma = $fma;
+        let x: f32 = $x.clamp(-CLAMP, CLAMP);
+        let x2 = x * x;
+        let p = fma(x2, A13, A11);
+        let p = fma(x2, p, A9);
+        let p = fma(x2, p, A7);
+        let p = fma(x2, p, A5);
+        let p = fma(x2, p, A3);
+        let p = fma(x2, p, A1);
+        let p = x * p;
+        let q = fma(x2, B6, B4);
+        let q = fma(x2, q, B2);
+        let q = fma(x2, q, B0);
+        p / q
+    }};
+}
+
 /// Scalar fast tanh; see the module docs for its accuracy.
 #[inline(always)]
 pub fn fast_tanh(x: f32) -> f32 {
-    const A1: f32 = 4.893_524_6e-3;
-    const A3: f32 = 6.372_619_3e-4;
-    const A5: f32 = 1.485_722_4e-5;
-    const A7: f32 = 5.122_297e-8;
-    const A9: f32 = -8.604_672e-11;
-    const A11: f32 = 2.000_188e-13;
-    const A13: f32 = -2.760_768_5e-16;
-    const B0: f32 = 4.893_525e-3;
-    const B2: f32 = 2.268_434_6e-3;
-    const B4: f32 = 1.185_347_1e-4;
-    const B6: f32 = 1.198_258_4e-6;
-    const CLAMP: f32 = 7.905_311;
-    let x = x.clamp(-CLAMP, CLAMP);
-    let x2 = x * x;
-    let p = x2.mul_add(A13, A11);
-    let p = x2.mul_add(p, A9);
-    let p = x2.mul_add(p, A7);
-    let p = x2.mul_add(p, A5);
-    let p = x2.mul_add(p, A3);
-    let p = x2.mul_add(p, A1);
-    let p = x * p;
-    let q = x2.mul_add(B6, B4);
-    let q = x2.mul_add(q, B2);
-    let q = x2.mul_add(q, B0);
-    p / q
+    // Plain multiply-add: `f32::mul_add` without a target FMA unit is a slow
+    // library call.
+    tanh_body!(x, |a: f32, b: f32, c: f32| a * b + c)
+}
+
+/// Fast tanh over a slice, using the CPU's FMA and AVX2 units when present.
+pub fn tanh_slice(xs: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        // SAFETY: the features were just detected.
+        unsafe { tanh_slice_fma(xs) };
+        return;
+    }
+    xs.iter_mut().for_each(|x| *x = fast_tanh(*x));
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn tanh_slice_fma(xs: &mut [f32]) {
+    xs.iter_mut()
+        .for_each(|x| *x = tanh_body!(*x, |a: f32, b: f32, c: f32| a.mul_add(b, c)));
 }
 
 impl Activation {
     /// Applies the activation in place.
     pub fn forward(self, xs: &mut [f32]) {
         match self {
-            Activation::Tanh => xs.iter_mut().for_each(|x| *x = fast_tanh(*x)),
+            Activation::Tanh => tanh_slice(xs),
             Activation::Relu => xs.iter_mut().for_each(|x| *x = x.max(0.0)),
             Activation::Identity => {}
         }
@@ -65,10 +92,7 @@ impl Activation {
     /// need not keep pre-activations.
     pub fn backward(self, y: &[f32], grad: &mut [f32]) {
         match self {
-            Activation::Tanh => grad
-                .iter_mut()
-                .zip(y)
-                .for_each(|(g, &y)| *g *= 1.0 - y * y),
+            Activation::Tanh => grad.iter_mut().zip(y).for_each(|(g, &y)| *g *= 1.0 - y * y),
             Activation::Relu => grad.iter_mut().zip(y).for_each(|(g, &y)| {
                 if y <= 0.0 {
                     *g = 0.0
@@ -92,6 +116,10 @@ mod tests {
             worst = worst.max(err);
         }
         assert!(worst < 1e-6, "max error {worst}");
+        let mut xs: Vec<f32> = (-1000..1000).map(|i| i as f32 * 0.01).collect();
+        let want: Vec<f32> = xs.iter().map(|&x| fast_tanh(x)).collect();
+        tanh_slice(&mut xs);
+        assert!(xs.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-6));
         assert_eq!(fast_tanh(1e6), fast_tanh(8.0));
         assert!(fast_tanh(-1e6) >= -1.0);
     }

@@ -70,7 +70,11 @@ pub fn softmax_cross_entropy(
     let n = rows.max(1) as f32;
     let mut p = vec![0.0; k];
     let mut total = 0.0f64;
-    for ((row, g), &y) in logits.chunks_exact(k).zip(grad.chunks_exact_mut(k)).zip(labels) {
+    for ((row, g), &y) in logits
+        .chunks_exact(k)
+        .zip(grad.chunks_exact_mut(k))
+        .zip(labels)
+    {
         assert!(y < k, "label {y} out of range for {k} classes");
         softmax(row, k, &mut p);
         total -= (p[y].max(1e-30) as f64).ln();
@@ -174,7 +178,9 @@ pub(crate) mod tests {
         let mut g = vec![0.0; 3];
         let l = softmax_cross_entropy(&[0.0; 3], &[1], 3, 1.0, &mut g);
         assert!((l - 3f32.ln()).abs() < 1e-6);
-        check(&x, &|x, g| 1.3 * softmax_cross_entropy(x, &labels, 3, 1.3, g));
+        check(&x, &|x, g| {
+            1.3 * softmax_cross_entropy(x, &labels, 3, 1.3, g)
+        });
         let mut g = vec![0.0; 3];
         let h = softmax_entropy(&[5.0, 5.0, 5.0], 3, 1.0, &mut g);
         assert!((h - 3f32.ln()).abs() < 1e-6);

@@ -283,7 +283,11 @@ impl Mlp {
     ) {
         let batch = cache.batch;
         let n = self.layers.len();
-        assert_eq!(dy.len(), batch * self.output_dim(), "mlp backward: dy shape");
+        assert_eq!(
+            dy.len(),
+            batch * self.output_dim(),
+            "mlp backward: dy shape"
+        );
         assert_eq!(grads.len(), self.params.len(), "mlp backward: grads shape");
         let MlpCache {
             acts,
@@ -376,14 +380,17 @@ mod tests {
         let loss = |m: &Mlp, x: &[f32]| -> f64 {
             let mut c = MlpCache::default();
             let y = m.forward(x, batch, &mut c);
-            y.iter().zip(&coef).map(|(a, b)| (*a as f64) * (*b as f64)).sum()
+            y.iter()
+                .zip(&coef)
+                .map(|(a, b)| (*a as f64) * (*b as f64))
+                .sum()
         };
         let mut cache = MlpCache::default();
         mlp.forward(&x, batch, &mut cache);
         let mut grads = mlp.zero_grads();
         let mut dx = vec![0.0; x.len()];
         mlp.backward(&mut cache, &coef, &mut grads, Some(&mut dx));
-                let mut worst = 0.0f64;
+        let mut worst = 0.0f64;
         for i in 0..mlp.params.len() {
             let orig = mlp.params[i];
             mlp.params[i] = orig + h;

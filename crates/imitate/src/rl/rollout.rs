@@ -81,6 +81,8 @@ pub struct Rollout {
     pub episode_end: Vec<bool>,
     /// `[T·N]`: the env's true mode.
     pub modes: Vec<usize>,
+    /// `[T·N, 2]`: the env's 2-D position after the step (NaN if it has none).
+    pub positions: Vec<f32>,
     /// `[T·N]`: `V(input)`.
     pub values: Vec<f32>,
     /// `[T·N]`: `V(next input)`.
@@ -102,7 +104,13 @@ pub struct Rollout {
 
 impl Rollout {
     /// A buffer for `n_envs × n_steps` steps.
-    pub fn new(n_envs: usize, n_steps: usize, obs_dim: usize, act_dim: usize, latent_dim: usize) -> Self {
+    pub fn new(
+        n_envs: usize,
+        n_steps: usize,
+        obs_dim: usize,
+        act_dim: usize,
+        latent_dim: usize,
+    ) -> Self {
         let rows = n_envs * n_steps;
         let inp = obs_dim + latent_dim;
         Rollout {
@@ -125,6 +133,7 @@ impl Rollout {
             terminated: vec![false; rows],
             episode_end: vec![false; rows],
             modes: vec![0; rows],
+            positions: vec![0.0; rows * 2],
             values: vec![0.0; rows],
             next_values: vec![0.0; rows],
             advantages: vec![0.0; rows],
@@ -231,6 +240,9 @@ impl Rollout {
                     });
                     *run = (0.0, 0.0, 0);
                 }
+            }
+            for (i, p) in venv.final_positions().iter().enumerate() {
+                self.positions[(base + i) * 2..(base + i) * 2 + 2].copy_from_slice(p);
             }
             let fin = venv.final_obs();
             self.next_obs[base * d..(base + n) * d].copy_from_slice(fin);

@@ -33,12 +33,17 @@ pub fn train_on_task_reward(
     seed: u64,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
 ) -> Result<Ppo> {
-    let envs = (0..config.n_envs).map(|_| make_env()).collect::<Result<Vec<_>>>()?;
+    let envs = (0..config.n_envs)
+        .map(|_| make_env())
+        .collect::<Result<Vec<_>>>()?;
     let spec = envs[0].spec().clone();
     if mode >= spec.num_modes {
         return Err(crate::Error::config(
             "mode",
-            format!("{mode} out of range: env `{}` has {} modes", spec.id, spec.num_modes),
+            format!(
+                "{mode} out of range: env `{}` has {} modes",
+                spec.id, spec.num_modes
+            ),
         ));
     }
     let mut venv = VecEnv::new(envs, child_seed(seed, 1));
@@ -84,6 +89,9 @@ mod tests {
         let last = curve[curve.len() - 3..].iter().sum::<f32>() / 3.0;
         eprintln!("mean eval reward: first {first}, last {last}");
         // A random walk scores about -0.33 here; the scripted expert about -0.02.
-        assert!(last > -0.1 && last > first + 0.2, "first {first}, last {last}");
+        assert!(
+            last > -0.1 && last > first + 0.2,
+            "first {first}, last {last}"
+        );
     }
 }

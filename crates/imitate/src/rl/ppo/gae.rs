@@ -50,7 +50,18 @@ mod tests {
         // One env, 3 steps, terminal at the end, V = 0: A = discounted reward-to-go.
         let (r, v, nv) = ([1.0, 2.0, 3.0], [0.0; 3], [0.0; 3]);
         let (mut a, mut ret) = ([0.0; 3], [0.0; 3]);
-        gae(&r, &v, &nv, &[false, false, true], &[false, false, true], 1, 0.5, 1.0, &mut a, &mut ret);
+        gae(
+            &r,
+            &v,
+            &nv,
+            &[false, false, true],
+            &[false, false, true],
+            1,
+            0.5,
+            1.0,
+            &mut a,
+            &mut ret,
+        );
         // t2: 3; t1: 2 + 0.5·3 = 3.5; t0: 1 + 0.5·3.5 = 2.75
         assert_eq!(a, [2.75, 3.5, 3.0]);
         assert_eq!(ret, a);
@@ -60,7 +71,18 @@ mod tests {
     fn lambda_zero_is_one_step_td() {
         let (r, v, nv) = ([1.0, 1.0], [0.5, 0.25], [0.25, 2.0]);
         let (mut a, mut ret) = ([0.0; 2], [0.0; 2]);
-        gae(&r, &v, &nv, &[false; 2], &[false; 2], 1, 0.9, 0.0, &mut a, &mut ret);
+        gae(
+            &r,
+            &v,
+            &nv,
+            &[false; 2],
+            &[false; 2],
+            1,
+            0.9,
+            0.0,
+            &mut a,
+            &mut ret,
+        );
         assert!((a[0] - (1.0 + 0.9 * 0.25 - 0.5)).abs() < 1e-6);
         assert!((a[1] - (1.0 + 0.9 * 2.0 - 0.25)).abs() < 1e-6);
         assert!((ret[1] - (1.0 + 0.9 * 2.0)).abs() < 1e-6);

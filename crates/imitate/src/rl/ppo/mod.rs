@@ -125,7 +125,10 @@ impl PpoConfig {
         pos("ppo.n_envs", self.n_envs > 0)?;
         pos("ppo.n_steps", self.n_steps > 0)?;
         pos("ppo.epochs", self.epochs > 0)?;
-        pos("ppo.minibatches", self.minibatches > 0 && self.minibatches <= self.n_envs * self.n_steps)?;
+        pos(
+            "ppo.minibatches",
+            self.minibatches > 0 && self.minibatches <= self.n_envs * self.n_steps,
+        )?;
         pos("ppo.clip", self.clip > 0.0)?;
         pos("ppo.policy_lr", self.policy_lr > 0.0)?;
         pos("ppo.value_lr", self.value_lr > 0.0)?;
@@ -212,7 +215,12 @@ impl Ppo {
     }
 
     /// Runs the PPO epochs on a prepared rollout.
-    pub fn update(&mut self, ro: &Rollout, rng: &mut Rng, mut hook: Option<InputGradHook>) -> PpoStats {
+    pub fn update(
+        &mut self,
+        ro: &Rollout,
+        rng: &mut Rng,
+        mut hook: Option<InputGradHook>,
+    ) -> PpoStats {
         let c = self.config.clone();
         let rows = ro.len();
         let (inp, a) = (ro.input_dim(), ro.act_dim);
@@ -249,14 +257,26 @@ impl Ppo {
                 let mut lp_new = vec![0.0; m];
                 gaussian_log_prob(&mean, &self.policy.log_std, &u, &mut lp_new);
                 let mut dlogp = vec![0.0; m];
-                let s = clipped_surrogate(&lp_new, &lp_old, &ad, c.clip, c.surrogate_coef, &mut dlogp);
+                let s =
+                    clipped_surrogate(&lp_new, &lp_old, &ad, c.clip, c.surrogate_coef, &mut dlogp);
                 let mut dmean = vec![0.0; m * a];
                 g_pi.fill(0.0);
                 g_std.fill(0.0);
-                gaussian_log_prob_backward(&mean, &self.policy.log_std, &u, &dlogp, &mut dmean, &mut g_std);
+                gaussian_log_prob_backward(
+                    &mean,
+                    &self.policy.log_std,
+                    &u,
+                    &dlogp,
+                    &mut dmean,
+                    &mut g_std,
+                );
                 // entropy bonus: ∂H/∂log_std = 1
                 g_std.iter_mut().for_each(|g| *g -= c.entropy_coef);
-                let mut dx = if hook.is_some() { vec![0.0; m * inp] } else { vec![] };
+                let mut dx = if hook.is_some() {
+                    vec![0.0; m * inp]
+                } else {
+                    vec![]
+                };
                 self.policy.net.backward(
                     &mut self.pi_cache,
                     &dmean,

@@ -1,0 +1,78 @@
+//! `imitate demos`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use imitate::data::{build::build_demo_set, DemoConfig, Split};
+
+use crate::ui::Ui;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Environment (see `imitate list`).
+    #[arg(long, default_value = "trajectory2d")]
+    pub env: String,
+    /// Environment parameter KEY=VALUE (repeatable), e.g. `num_modes=6`.
+    #[arg(long = "env-param", value_name = "KEY=VALUE")]
+    pub env_param: Vec<String>,
+    /// Expert steps per mode before the imbalance is applied.
+    #[arg(long, default_value_t = 20_000)]
+    pub per_mode: usize,
+    /// Largest-to-smallest mode ratio of the unlabeled set.
+    #[arg(long, default_value_t = 20.0)]
+    pub imbalance: f64,
+    /// Labeled steps per mode, as a fraction of --per-mode.
+    #[arg(long, default_value_t = 0.01)]
+    pub label_fraction: f64,
+    /// Seed of the expert rollouts.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output file (default: demos/ENV.npz).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Overwrite an existing output file.
+    #[arg(long)]
+    pub force: bool,
+}
+
+pub fn run(a: Args, ui: &Ui) -> Result<()> {
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("demos/{}.npz", a.env)));
+    if out.exists() && !a.force {
+        anyhow::bail!(
+            "{} already exists; pass --force to overwrite it",
+            out.display()
+        );
+    }
+    let params = super::env_params(&a.env_param)?;
+    let make = crate::envs::factory(&a.env, &params)?;
+    let mut env = make()?;
+    let mut expert = crate::envs::expert(env.spec())?;
+    let cfg = DemoConfig {
+        per_mode: a.per_mode,
+        imbalance_ratio: a.imbalance,
+        label_fraction: a.label_fraction,
+        seed: a.seed,
+    };
+    let k = env.spec().num_modes;
+    let pb = ui.bar(k as u64, "experts");
+    let t = std::time::Instant::now();
+    let set = build_demo_set(env.as_mut(), expert.as_mut(), &cfg, &mut |done, _| {
+        pb.set_position(done as u64)
+    })?;
+    pb.finish_and_clear();
+    set.save(&out, a.force)
+        .with_context(|| format!("writing {}", out.display()))?;
+    ui.info(format!(
+        "wrote {} in {:.2}s: {} rows; unlabeled per mode {:?}, labeled per mode {:?}, held back {:?}",
+        out.display(),
+        t.elapsed().as_secs_f64(),
+        set.data.len(),
+        set.counts(Split::Unlabeled),
+        set.counts(Split::Labeled),
+        set.counts(Split::HeldBack),
+    ));
+    Ok(())
+}

@@ -1,0 +1,188 @@
+//! `imitate train`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use imitate::algos::{train, TrainConfig, METHODS};
+use imitate::data::{build::build_demo_set, DemoConfig, DemoSet};
+use imitate::experiment::RunDir;
+use imitate::metrics::BehaviourClassifier;
+
+use crate::ui::Ui;
+
+fn algo_help() -> String {
+    let mut s = String::from("Method to train:\n");
+    for (n, d) in METHODS {
+        s.push_str(&format!("  {n}: {d}\n"));
+    }
+    s
+}
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Environment (see `imitate list`).
+    #[arg(long)]
+    pub env: Option<String>,
+    /// Environment parameter KEY=VALUE (repeatable).
+    #[arg(long = "env-param", value_name = "KEY=VALUE")]
+    pub env_param: Vec<String>,
+    #[arg(long, long_help = algo_help(), help = "Method (ess-infogail, gail, infogail, ...; see --help)")]
+    pub algo: Option<String>,
+    /// Demonstration file from `imitate demos` (default: build one with the env's
+    /// scripted experts and keep it in the run directory as demos.npz).
+    #[arg(long)]
+    pub demos: Option<PathBuf>,
+    /// Full config file (TOML, as written to RUN_DIR/config.toml); flags override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Config override KEY=VALUE (repeatable), e.g. `ppo.n_envs=32` or `method.info_reward_coef=0.2`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Env steps to train for (default 2,000,000, the paper's budget).
+    #[arg(long)]
+    pub env_steps: Option<usize>,
+    /// Master seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run directory (default: runs/ALGO-ENV-sSEED).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Replace the run files in an existing run directory.
+    #[arg(long)]
+    pub force: bool,
+    /// Skip the behaviour classifier and all evaluation.
+    #[arg(long)]
+    pub no_eval: bool,
+}
+
+/// Builds the run's config from defaults, file and flags.
+pub fn config(a: &Args) -> Result<TrainConfig> {
+    let mut cfg = match &a.config {
+        Some(p) => {
+            let s =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            toml::from_str(&s).with_context(|| format!("parsing {}", p.display()))?
+        }
+        None => TrainConfig::default(),
+    };
+    if let Some(algo) = &a.algo {
+        cfg.method = imitate::algos::method(algo)?;
+        cfg.algo = algo.clone();
+    }
+    if let Some(e) = &a.env {
+        cfg.env = e.clone();
+    }
+    cfg.env_params.extend(super::env_params(&a.env_param)?);
+    if let Some(n) = a.env_steps {
+        cfg.total_env_steps = n;
+    }
+    if let Some(s) = a.seed {
+        cfg.seed = s;
+    }
+    crate::overrides::apply(&cfg, &a.set)
+}
+
+pub fn run(a: Args, ui: &Ui) -> Result<()> {
+    let mut cfg = config(&a)?;
+    let make = crate::envs::factory(&cfg.env, &cfg.env_params)?;
+    let spec = make()?.spec().clone();
+    // Record the env's full parameters so the run is reproducible from config.toml alone.
+    if let serde_json::Value::Object(p) = &spec.params {
+        cfg.env_params = p.clone();
+    }
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}-s{}", cfg.algo, cfg.env, cfg.seed)));
+    let mut run = RunDir::create(&out, a.force)?;
+    run.write_config(&cfg)?;
+    let demos = match &a.demos {
+        Some(p) => DemoSet::load_for(p, &spec)
+            .with_context(|| format!("loading demonstrations {}", p.display()))?,
+        None => {
+            let mut env = make()?;
+            let mut ex = crate::envs::expert(&spec)
+                .context("no --demos given and this env has no scripted expert")?;
+            let set = build_demo_set(
+                env.as_mut(),
+                ex.as_mut(),
+                &DemoConfig::default(),
+                &mut |_, _| {},
+            )?;
+            let p = out.join("demos.npz");
+            set.save(&p, true)?;
+            ui.info(format!(
+                "built demonstrations with the scripted experts: {}",
+                p.display()
+            ));
+            set
+        }
+    };
+    let mut clf = if a.no_eval {
+        None
+    } else {
+        let t = std::time::Instant::now();
+        let c = BehaviourClassifier::train(&demos, &cfg.classifier, &mut |_, _| {})?;
+        c.save(&run.checkpoint("classifier"))?;
+        ui.info(format!(
+            "behaviour classifier: held-out accuracy {:.4} ({:.1}s)",
+            c.heldout_accuracy,
+            t.elapsed().as_secs_f64()
+        ));
+        Some(c)
+    };
+    let iters = cfg.iterations();
+    ui.info(format!(
+        "training {} on {} for {} env steps ({} iterations of {}) -> {}",
+        cfg.algo,
+        cfg.env,
+        iters * cfg.ppo.batch_size(),
+        iters,
+        cfg.ppo.batch_size(),
+        out.display()
+    ));
+    let pb = ui.bar(iters as u64, &cfg.algo);
+    let (summary, _) = train(
+        &cfg,
+        &*make,
+        &demos,
+        clf.as_mut(),
+        Some(&mut run),
+        &mut |p| {
+            let r = p.record;
+            pb.set_position(r.iteration as u64 + 1);
+            pb.set_message(format!(
+                "D acc {:.2}/{:.2}",
+                r.disc.acc_policy, r.disc.acc_expert
+            ));
+            if let Some(e) = &r.eval {
+                ui.println(
+                    &pb,
+                    format!(
+                        "[{:>7} steps] NMI {:.3}  ENT {:.3}  task reward {:.2}",
+                        r.env_steps, e.nmi, e.ent, e.task_reward
+                    ),
+                );
+            }
+            ui.detail(format!(
+            "it {} reward {:.3} D acc {:.2}/{:.2} qc_lab {:.2} prior_max {:.2} kl {:.4} lr {:.1e}",
+            r.iteration, r.reward_mean, r.disc.acc_policy, r.disc.acc_expert, r.disc.qc_labeled_acc, r.prior_max, r.ppo.approx_kl, r.ppo.policy_lr
+        ));
+        },
+    )?;
+    pb.finish_and_clear();
+    match &summary.eval {
+        Some(e) => ui.info(format!(
+            "done in {:.1}s ({:.0} env steps/s): NMI {:.3}  ENT {:.3}  task reward {:.2}  per mode {:?}",
+            summary.wall_s,
+            summary.env_steps_per_s,
+            e.nmi,
+            e.ent,
+            e.task_reward,
+            e.task_reward_per_mode.iter().map(|x| (x * 100.0).round() / 100.0).collect::<Vec<_>>()
+        )),
+        None => ui.info(format!("done in {:.1}s ({:.0} env steps/s)", summary.wall_s, summary.env_steps_per_s)),
+    }
+    ui.info(format!("run directory: {}", out.display()));
+    Ok(())
+}

@@ -1,0 +1,282 @@
+//! The discriminator of Ess-InfoGAIL's Figure 2: a shared body `D_body(s, a)`
+//! with up to three linear heads — the expert-vs-policy logit `D`, the skill
+//! posterior `Q^c` (K logits) and the shifting-variable regressor `Q^ε`.
+//! GAIL uses the `D` head only, InfoGAIL adds `Q^c`, Ess-InfoGAIL all three.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::Result;
+use crate::nn::{Activation, Init, Mlp, MlpCache, MlpConfig, TensorStore};
+use crate::rng::Rng;
+
+/// Shape of the discriminator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DiscShape {
+    /// Hidden widths of the shared body.
+    pub hidden: Vec<usize>,
+    /// Body non-linearity.
+    pub activation: Activation,
+}
+
+impl Default for DiscShape {
+    fn default() -> Self {
+        DiscShape {
+            hidden: vec![100, 100],
+            activation: Activation::Tanh,
+        }
+    }
+}
+
+/// Body plus heads.
+#[derive(Clone, Debug)]
+pub struct Discriminator {
+    /// `[obs + act] -> [hidden]`, activated output.
+    pub body: Mlp,
+    /// `[hidden] -> [1]`: logit of "expert".
+    pub d: Mlp,
+    /// `[hidden] -> [K]`: skill logits.
+    pub qc: Option<Mlp>,
+    /// `[hidden] -> [eps_dim]`: shifting-variable estimate.
+    pub qe: Option<Mlp>,
+}
+
+/// Caches of one forward pass (several passes can be alive at once).
+#[derive(Clone, Debug, Default)]
+pub struct DiscPass {
+    body: MlpCache,
+    d: MlpCache,
+    qc: MlpCache,
+    qe: MlpCache,
+}
+
+impl DiscPass {
+    /// `[b]` D logits of the last forward.
+    pub fn d(&self) -> &[f32] {
+        self.d.output()
+    }
+    /// `[b, K]` skill logits of the last forward (empty without the head).
+    pub fn qc(&self) -> &[f32] {
+        self.qc.output()
+    }
+    /// `[b, eps_dim]` ε estimates of the last forward (empty without the head).
+    pub fn qe(&self) -> &[f32] {
+        self.qe.output()
+    }
+}
+
+/// Gradients for every part, laid out like the parameters.
+#[derive(Clone, Debug)]
+pub struct DiscGrads {
+    /// Body.
+    pub body: Vec<f32>,
+    /// D head.
+    pub d: Vec<f32>,
+    /// Q^c head.
+    pub qc: Vec<f32>,
+    /// Q^ε head.
+    pub qe: Vec<f32>,
+}
+
+impl DiscGrads {
+    /// Sets everything to zero.
+    pub fn zero(&mut self) {
+        for g in [&mut self.body, &mut self.d, &mut self.qc, &mut self.qe] {
+            g.fill(0.0);
+        }
+    }
+}
+
+fn head(input: usize, out: usize, rng: &mut Rng) -> Result<Mlp> {
+    Mlp::new(
+        MlpConfig::new(input, &[], out, Activation::Identity).with_init(Init::Uniform),
+        rng,
+    )
+}
+
+impl Discriminator {
+    /// A discriminator on `in_dim = obs + act` inputs; `num_codes = 0` or
+    /// `eps_dim = 0` leave the corresponding head out.
+    pub fn new(
+        in_dim: usize,
+        num_codes: usize,
+        eps_dim: usize,
+        shape: &DiscShape,
+        rng: &mut Rng,
+    ) -> Result<Self> {
+        let (width, hidden) = shape
+            .hidden
+            .split_last()
+            .map(|(w, h)| (*w, h.to_vec()))
+            .unwrap_or((in_dim, vec![]));
+        let body = if shape.hidden.is_empty() {
+            // No body: heads read the raw input through an identity "layer".
+            Mlp::new(
+                MlpConfig::new(in_dim, &[], in_dim, Activation::Identity).with_init(Init::Uniform),
+                rng,
+            )?
+        } else {
+            Mlp::new(
+                MlpConfig::new(in_dim, &hidden, width, shape.activation)
+                    .with_output(shape.activation)
+                    .with_init(Init::Uniform),
+                rng,
+            )?
+        };
+        let width = body.output_dim();
+        Ok(Discriminator {
+            d: head(width, 1, rng)?,
+            qc: if num_codes > 0 {
+                Some(head(width, num_codes, rng)?)
+            } else {
+                None
+            },
+            qe: if eps_dim > 0 {
+                Some(head(width, eps_dim, rng)?)
+            } else {
+                None
+            },
+            body,
+        })
+    }
+
+    /// Zeroed gradient buffers.
+    pub fn zero_grads(&self) -> DiscGrads {
+        DiscGrads {
+            body: self.body.zero_grads(),
+            d: self.d.zero_grads(),
+            qc: self.qc.as_ref().map_or(vec![], |m| m.zero_grads()),
+            qe: self.qe.as_ref().map_or(vec![], |m| m.zero_grads()),
+        }
+    }
+
+    /// Forward on `x: [b, obs + act]`; outputs stay in `pass`.
+    pub fn forward(&self, x: &[f32], b: usize, pass: &mut DiscPass) {
+        let h = self.body.forward(x, b, &mut pass.body);
+        self.d.forward(h, b, &mut pass.d);
+        if let Some(q) = &self.qc {
+            q.forward(h, b, &mut pass.qc);
+        }
+        if let Some(q) = &self.qe {
+            q.forward(h, b, &mut pass.qe);
+        }
+    }
+
+    /// Backward of the last forward on `pass`, given loss gradients w.r.t. the
+    /// head outputs (`None`: that head received no loss). Adds to `grads`.
+    pub fn backward(
+        &self,
+        pass: &mut DiscPass,
+        dd: Option<&[f32]>,
+        dqc: Option<&[f32]>,
+        dqe: Option<&[f32]>,
+        grads: &mut DiscGrads,
+    ) {
+        let b = pass.body.batch();
+        let mut dh = vec![0.0; b * self.body.output_dim()];
+        let mut tmp = vec![0.0; dh.len()];
+        let mut any = false;
+        let mut add = |m: &Mlp, cache: &mut MlpCache, dy: &[f32], g: &mut [f32]| {
+            m.backward(cache, dy, g, Some(&mut tmp));
+            dh.iter_mut().zip(&tmp).for_each(|(a, b)| *a += b);
+            any = true;
+        };
+        if let Some(dy) = dd {
+            add(&self.d, &mut pass.d, dy, &mut grads.d);
+        }
+        if let (Some(m), Some(dy)) = (&self.qc, dqc) {
+            add(m, &mut pass.qc, dy, &mut grads.qc);
+        }
+        if let (Some(m), Some(dy)) = (&self.qe, dqe) {
+            add(m, &mut pass.qe, dy, &mut grads.qe);
+        }
+        if any {
+            self.body
+                .backward(&mut pass.body, &dh, &mut grads.body, None);
+        }
+    }
+
+    /// Adds the tensors (`disc.body.*`, `disc.d.*`, `disc.qc.*`, `disc.qe.*`).
+    pub fn save_into(&self, store: &mut TensorStore) {
+        let mut put = |m: &Mlp, p: &str| {
+            for (n, s, v) in m.tensors(p) {
+                store.insert(n, s, v);
+            }
+        };
+        put(&self.body, "disc.body");
+        put(&self.d, "disc.d");
+        if let Some(m) = &self.qc {
+            put(m, "disc.qc");
+        }
+        if let Some(m) = &self.qe {
+            put(m, "disc.qe");
+        }
+    }
+
+    /// Loads what [`Discriminator::save_into`] wrote.
+    pub fn load_from(&mut self, store: &TensorStore) -> Result<()> {
+        self.body.load("disc.body", store)?;
+        self.d.load("disc.d", store)?;
+        if let Some(m) = &mut self.qc {
+            m.load("disc.qc", store)?;
+        }
+        if let Some(m) = &mut self.qe {
+            m.load("disc.qe", store)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{normal, seeded};
+
+    #[test]
+    fn head_gradients_reach_the_body() {
+        // loss = sum(w_d·D) + sum(w_q·Q^c) + sum(w_e·Q^ε); finite differences on body params.
+        let mut rng = seeded(2);
+        let mut disc = Discriminator::new(
+            3,
+            4,
+            1,
+            &DiscShape {
+                hidden: vec![5, 6],
+                ..Default::default()
+            },
+            &mut rng,
+        )
+        .unwrap();
+        let b = 3;
+        let x: Vec<f32> = (0..b * 3).map(|_| normal(&mut rng)).collect();
+        let wd: Vec<f32> = (0..b).map(|_| normal(&mut rng)).collect();
+        let wq: Vec<f32> = (0..b * 4).map(|_| normal(&mut rng)).collect();
+        let we: Vec<f32> = (0..b).map(|_| normal(&mut rng)).collect();
+        let loss = |d: &Discriminator| -> f64 {
+            let mut p = DiscPass::default();
+            d.forward(&x, b, &mut p);
+            let dot =
+                |a: &[f32], w: &[f32]| a.iter().zip(w).map(|(x, y)| (*x * *y) as f64).sum::<f64>();
+            dot(p.d(), &wd) + dot(p.qc(), &wq) + dot(p.qe(), &we)
+        };
+        let mut pass = DiscPass::default();
+        disc.forward(&x, b, &mut pass);
+        let mut g = disc.zero_grads();
+        disc.backward(&mut pass, Some(&wd), Some(&wq), Some(&we), &mut g);
+        let h = 1e-2;
+        for i in 0..disc.body.num_params() {
+            let o = disc.body.params[i];
+            disc.body.params[i] = o + h;
+            let up = loss(&disc);
+            disc.body.params[i] = o - h;
+            let down = loss(&disc);
+            disc.body.params[i] = o;
+            let fd = (up - down) / (2.0 * h as f64);
+            assert!(
+                (fd - g.body[i] as f64).abs() < 5e-3 * (1.0 + fd.abs()),
+                "param {i}: fd {fd} vs {}",
+                g.body[i]
+            );
+        }
+    }
+}

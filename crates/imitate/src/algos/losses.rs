@@ -1,0 +1,225 @@
+//! Pure pieces of the adversarial objectives: the logit-to-reward transform,
+//! the RIM loss with a label prior, and the Gumbel-softmax sample with its
+//! gradient. All are unit-tested against hand computation or finite differences.
+
+use serde::{Deserialize, Serialize};
+
+use crate::nn::loss::{log_softmax, softmax, softplus};
+
+/// How a discriminator logit `d` becomes a policy reward.
+///
+/// Sign convention: `D = σ(d)` is the discriminator's probability that
+/// `(s, a)` came from the **expert**; it is trained with target 1 on expert
+/// data and 0 on policy data, so every form below grows as the policy looks
+/// more like the expert.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RewardForm {
+    /// `-log(max(1 - D, 1e-4))`: always positive (the authors' choice).
+    #[default]
+    NegLogOneMinusD,
+    /// `log(max(D, 1e-4))`: always negative.
+    LogD,
+    /// `d = log D - log(1 - D)`: unbounded both ways (AIRL-style).
+    Logit,
+}
+
+/// `log(1e-4)`: the floor of both logarithmic forms.
+const LOG_FLOOR: f32 = -9.210_340_4;
+
+impl RewardForm {
+    /// The reward of one logit.
+    pub fn reward(self, d: f32) -> f32 {
+        match self {
+            // -log(1 - σ(d)) = softplus(d)
+            RewardForm::NegLogOneMinusD => softplus(d).min(-LOG_FLOOR),
+            // log σ(d) = -softplus(-d)
+            RewardForm::LogD => (-softplus(-d)).max(LOG_FLOOR),
+            RewardForm::Logit => d,
+        }
+    }
+}
+
+/// Weights of the RIM loss (eq. 8 of the paper, in the authors' split form).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RimWeights {
+    /// Weight of the mean conditional entropy `E_i H(Q(·|s_i, a_i))` (cluster assumption).
+    pub cond_entropy: f32,
+    /// Weight of `Σ_k p̄_k log p̄_k` (negative marginal entropy: avoids degenerate clusters).
+    pub marginal: f32,
+    /// Weight of `-Σ_k p̄_k log p(c)_k` (cross-entropy to the approximate label prior).
+    pub prior: f32,
+}
+
+impl Default for RimWeights {
+    fn default() -> Self {
+        RimWeights {
+            cond_entropy: 3.0,
+            marginal: 0.05,
+            prior: 0.5,
+        }
+    }
+}
+
+/// The three RIM terms, unweighted.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RimTerms {
+    /// Mean conditional entropy.
+    pub cond_entropy: f32,
+    /// `Σ p̄ log p̄`.
+    pub marginal: f32,
+    /// `-Σ p̄ log p(c)`.
+    pub prior: f32,
+}
+
+/// RIM loss on skill logits `z: [n, k]` of unlabeled expert data against the
+/// (detached) prior `log_prior: [k]`. The marginal `p̄ = mean_i softmax(z_i)`.
+/// Adds `scale · ∂(weighted sum)/∂z` to `grad` and returns the raw terms.
+pub fn rim_loss(
+    z: &[f32],
+    k: usize,
+    log_prior: &[f32],
+    w: RimWeights,
+    scale: f32,
+    grad: &mut [f32],
+) -> RimTerms {
+    assert!(z.len() % k == 0 && grad.len() == z.len() && log_prior.len() == k);
+    let n = z.len() / k;
+    let inv_n = 1.0 / n.max(1) as f32;
+    let cond = crate::nn::loss::softmax_entropy(z, k, scale * w.cond_entropy, grad);
+    let mut p = vec![0.0; z.len()];
+    softmax(z, k, &mut p);
+    let mut pbar = vec![0.0f32; k];
+    for row in p.chunks_exact(k) {
+        pbar.iter_mut().zip(row).for_each(|(a, b)| *a += b * inv_n);
+    }
+    let marginal: f32 = pbar.iter().map(|&q| q * q.max(1e-12).ln()).sum();
+    let prior: f32 = -pbar
+        .iter()
+        .zip(log_prior)
+        .map(|(q, lp)| q * lp)
+        .sum::<f32>();
+    // g_j = ∂L/∂p̄_j
+    let g: Vec<f32> = (0..k)
+        .map(|j| w.marginal * (pbar[j].max(1e-12).ln() + 1.0) - w.prior * log_prior[j])
+        .collect();
+    // ∂p̄_j/∂z_im = p_im (δ_jm - p_ij) / n  =>  ∂L/∂z_im = p_im (g_m - Σ_j p_ij g_j) / n
+    for (row, gr) in p.chunks_exact(k).zip(grad.chunks_exact_mut(k)) {
+        let dot: f32 = row.iter().zip(&g).map(|(a, b)| a * b).sum();
+        for m in 0..k {
+            gr[m] += scale * row[m] * (g[m] - dot) * inv_n;
+        }
+    }
+    RimTerms {
+        cond_entropy: cond,
+        marginal,
+        prior,
+    }
+}
+
+/// Gumbel-softmax sample (eq. 7): `c = softmax((log softmax(θ) + g) / τ)`.
+pub fn gumbel_softmax(theta: &[f32], gumbel: &[f32], tau: f32, c: &mut [f32]) {
+    let k = theta.len();
+    let mut lp = vec![0.0; k];
+    log_softmax(theta, k, &mut lp);
+    let y: Vec<f32> = (0..k).map(|j| (lp[j] + gumbel[j]) / tau).collect();
+    softmax(&y, k, c);
+}
+
+/// Adds `∂L/∂θ` given `dc = ∂L/∂c` for a sample `c` of [`gumbel_softmax`]
+/// (which depends on θ only through `c` itself and `p = softmax(θ)`).
+pub fn gumbel_softmax_backward(c: &[f32], p: &[f32], dc: &[f32], tau: f32, dtheta: &mut [f32]) {
+    let k = c.len();
+    let dot: f32 = c.iter().zip(dc).map(|(a, b)| a * b).sum();
+    let v: Vec<f32> = (0..k).map(|j| c[j] * (dc[j] - dot)).collect();
+    let sv: f32 = v.iter().sum();
+    for m in 0..k {
+        dtheta[m] += (v[m] - p[m] * sv) / tau;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::loss::tests::check;
+
+    #[test]
+    fn reward_forms_and_their_floors() {
+        let ln2 = std::f32::consts::LN_2;
+        assert!((RewardForm::NegLogOneMinusD.reward(0.0) - ln2).abs() < 1e-6);
+        assert!((RewardForm::LogD.reward(0.0) + ln2).abs() < 1e-6);
+        assert_eq!(RewardForm::Logit.reward(1.5), 1.5);
+        assert!((RewardForm::NegLogOneMinusD.reward(50.0) - 9.2103).abs() < 1e-3);
+        assert!((RewardForm::LogD.reward(-50.0) + 9.2103).abs() < 1e-3);
+        // monotone: more expert-like, more reward
+        for f in [
+            RewardForm::NegLogOneMinusD,
+            RewardForm::LogD,
+            RewardForm::Logit,
+        ] {
+            assert!(f.reward(1.0) > f.reward(-1.0));
+        }
+    }
+
+    #[test]
+    fn rim_terms_by_hand_and_gradient() {
+        // Two identical uniform rows over k=2: H = ln2, p̄ = (.5,.5), Σp̄ log p̄ = -ln2,
+        // prior (0.25, 0.75): -Σ p̄ log p = -(0.5 ln .25 + 0.5 ln .75)
+        let lp = [0.25f32.ln(), 0.75f32.ln()];
+        let mut g = vec![0.0; 4];
+        let t = rim_loss(&[0.0; 4], 2, &lp, RimWeights::default(), 1.0, &mut g);
+        let ln2 = std::f32::consts::LN_2;
+        assert!((t.cond_entropy - ln2).abs() < 1e-6);
+        assert!((t.marginal + ln2).abs() < 1e-6);
+        assert!((t.prior + 0.5 * (lp[0] + lp[1])).abs() < 1e-6);
+        let w = RimWeights {
+            cond_entropy: 0.7,
+            marginal: 0.3,
+            prior: 0.9,
+        };
+        let z = [0.3, -0.2, 1.0, 0.5, 0.0, -1.0];
+        let lp3 = [0.2f32.ln(), 0.3f32.ln(), 0.5f32.ln()];
+        check(&z, &|x, g| {
+            let t = rim_loss(x, 3, &lp3, w, 1.0, g);
+            w.cond_entropy * t.cond_entropy + w.marginal * t.marginal + w.prior * t.prior
+        });
+    }
+
+    #[test]
+    fn gumbel_softmax_gradient_matches_finite_differences() {
+        let g = [0.3, -1.2, 0.5];
+        let wc = [1.0, -2.0, 0.5];
+        let tau = 0.7;
+        check(&[0.1, 0.4, -0.3], &|theta, grad| {
+            let mut c = [0.0; 3];
+            gumbel_softmax(theta, &g, tau, &mut c);
+            let mut p = [0.0; 3];
+            softmax(theta, 3, &mut p);
+            gumbel_softmax_backward(&c, &p, &wc, tau, grad);
+            c.iter().zip(&wc).map(|(a, b)| a * b).sum()
+        });
+    }
+
+    #[test]
+    fn low_temperature_gumbel_samples_follow_the_prior() {
+        let mut rng = crate::rng::seeded(4);
+        let theta = [0.0f32, 1.0, 2.0];
+        let mut counts = [0usize; 3];
+        for _ in 0..20_000 {
+            let g: Vec<f32> = (0..3).map(|_| crate::rng::gumbel(&mut rng)).collect();
+            let mut c = [0.0; 3];
+            gumbel_softmax(&theta, &g, 0.1, &mut c);
+            let arg = (0..3).max_by(|&a, &b| c[a].total_cmp(&c[b])).unwrap();
+            counts[arg] += 1;
+        }
+        let mut p = [0.0; 3];
+        softmax(&theta, 3, &mut p);
+        for j in 0..3 {
+            assert!(
+                (counts[j] as f32 / 20_000.0 - p[j]).abs() < 0.015,
+                "{counts:?} vs {p:?}"
+            );
+        }
+    }
+}
