@@ -39,6 +39,8 @@ pub enum Command {
     Eval(commands::eval::Args),
     /// Train PPO on one mode's true task reward (a check of the RL side alone).
     TaskPpo(commands::task_ppo::Args),
+    /// Summarise run directories into one markdown table (mean ± std over seeds).
+    Report(commands::report::Args),
     /// List environments and methods.
     List,
 }
@@ -51,6 +53,7 @@ fn main() {
         Command::Train(a) => commands::train::run(a, &ui),
         Command::Eval(a) => commands::eval::run(a, &ui),
         Command::TaskPpo(a) => commands::task_ppo::run(a, &ui),
+        Command::Report(a) => commands::report::run(a, &ui),
         Command::List => commands::list(),
     };
     if let Err(e) = result {

@@ -1,1 +1,93 @@
-fn main() {}
+//! MLP engine kernels at RL batch sizes, in the shapes of
+//! `shared/reference/nn-backend-measurements.md` (obs 17, act 6, two hidden
+//! layers): inference of a policy, and a full train step (forward, backward,
+//! Adam) of a policy and a discriminator. Run: `cargo bench -p imitate --bench nn`.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use imitate::nn::{loss, Activation, Adam, AdamConfig, Mlp, MlpCache, MlpConfig};
+use imitate::rng::{normal, seeded};
+
+fn net(inp: usize, h: usize, out: usize, act: Activation) -> Mlp {
+    Mlp::new(MlpConfig::new(inp, &[h, h], out, act), &mut seeded(0)).unwrap()
+}
+
+fn input(n: usize) -> Vec<f32> {
+    let mut r = seeded(1);
+    (0..n).map(|_| normal(&mut r)).collect()
+}
+
+fn infer(c: &mut Criterion) {
+    let mut g = c.benchmark_group("infer_policy_h64_tanh");
+    let m = net(17, 64, 6, Activation::Tanh);
+    for b in [1usize, 8, 64, 256, 4096] {
+        let x = input(b * 17);
+        let mut cache = MlpCache::default();
+        g.bench_with_input(BenchmarkId::from_parameter(b), &b, |bn, &b| {
+            bn.iter(|| m.forward(&x, b, &mut cache)[0])
+        });
+    }
+    g.finish();
+}
+
+fn train_step(
+    m: &mut Mlp,
+    opt: &mut Adam,
+    cache: &mut MlpCache,
+    grads: &mut [f32],
+    x: &[f32],
+    y: &[f32],
+    b: usize,
+) {
+    let out = m.forward(x, b, cache).to_vec();
+    let mut dy = vec![0.0; out.len()];
+    loss::mse(&out, y, 1.0, &mut dy);
+    grads.fill(0.0);
+    m.backward(cache, &dy, grads, None);
+    opt.step(&mut m.params, grads);
+}
+
+fn train(c: &mut Criterion) {
+    let cases: &[(&str, usize, usize, Activation, &[usize])] = &[
+        (
+            "train_policy_h64_tanh",
+            6,
+            64,
+            Activation::Tanh,
+            &[1, 8, 64, 256, 4096],
+        ),
+        (
+            "train_policy_h64_relu",
+            6,
+            64,
+            Activation::Relu,
+            &[256, 4096],
+        ),
+        ("train_disc_h64_relu", 1, 64, Activation::Relu, &[256]),
+        (
+            "train_disc_h256_tanh",
+            1,
+            256,
+            Activation::Tanh,
+            &[256, 4096],
+        ),
+    ];
+    for &(name, out, h, act, batches) in cases {
+        let mut g = c.benchmark_group(name);
+        let inp = if out == 1 { 23 } else { 17 };
+        for &b in batches {
+            let mut m = net(inp, h, out, act);
+            let mut opt = Adam::new(AdamConfig::lr(1e-4), m.num_params());
+            let mut cache = MlpCache::default();
+            let mut grads = m.zero_grads();
+            let x = input(b * inp);
+            let y = input(b * out);
+            g.bench_with_input(BenchmarkId::from_parameter(b), &b, |bn, &b| {
+                bn.iter(|| train_step(&mut m, &mut opt, &mut cache, &mut grads, &x, &y, b))
+            });
+        }
+        g.finish();
+    }
+}
+
+criterion_group!(benches, infer, train);
+criterion_main!(benches);

@@ -125,8 +125,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         let c = BehaviourClassifier::train(&demos, &cfg.classifier, &mut |_, _| {})?;
         c.save(&run.checkpoint("classifier"))?;
         ui.info(format!(
-            "behaviour classifier: held-out accuracy {:.4} ({:.1}s)",
+            "behaviour classifier: held-out accuracy {:.4}; on held-out expert data NMI {:.3} ENT {:.3} (the metrics' ceiling) ({:.1}s)",
             c.heldout_accuracy,
+            imitate::metrics::nmi(&c.heldout_confusion),
+            imitate::metrics::ent(&c.heldout_confusion),
             t.elapsed().as_secs_f64()
         ));
         Some(c)

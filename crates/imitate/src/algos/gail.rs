@@ -18,6 +18,8 @@ pub fn config() -> MethodConfig {
         eps_dim: 0,
         gumbel_tau: 0.1,
         prior_first_epoch_only: true,
+        prior_from_rim: true,
+        prior_lr: 1e-2,
         reward: RewardForm::NegLogOneMinusD,
         info_reward_coef: 0.0,
         eps_reward_coef: 0.0,

@@ -42,6 +42,8 @@ pub struct LatentSpace {
     pub tau: f32,
     /// When set, every episode gets this skill (one-hot): evaluation.
     pub fixed_code: Option<usize>,
+    /// When set, every entry of ε takes this value: evaluation.
+    pub fixed_eps: Option<f32>,
 }
 
 impl LatentSpace {
@@ -55,6 +57,7 @@ impl LatentSpace {
             theta: vec![0.0; k],
             tau,
             fixed_code: None,
+            fixed_eps: None,
         }
     }
 
@@ -108,6 +111,9 @@ impl LatentSource for LatentSpace {
                 }
             }
         }
-        eps.iter_mut().for_each(|e| *e = uniform(rng, -1.0, 1.0));
+        match self.fixed_eps {
+            Some(v) => eps.fill(v),
+            None => eps.iter_mut().for_each(|e| *e = uniform(rng, -1.0, 1.0)),
+        }
     }
 }

@@ -83,6 +83,12 @@ pub struct MethodConfig {
     pub gumbel_tau: f32,
     /// Train `p(c)` through the policy input in the first PPO epoch only (the authors' choice).
     pub prior_first_epoch_only: bool,
+    /// Also train `p(c)` on the RIM prior term `-Σ p̄ log p(c)`, i.e. pull it toward
+    /// `Q^c`'s label estimate on the unlabeled data, as eq. 9 minimises L_RIM over
+    /// `p(c)` (the paper). `false`: `p(c)` is detached in RIM (the authors' code).
+    pub prior_from_rim: bool,
+    /// Adam learning rate of the skill-distribution logits θ.
+    pub prior_lr: f32,
     /// Discriminator-logit reward transform.
     pub reward: RewardForm,
     /// λ of `log Q^c(c|s,a)` in the reward (InfoGAIL's λ1; Ess-InfoGAIL's L_IS² term).

@@ -120,6 +120,13 @@ pub struct DiscStats {
     pub grad_penalty: f32,
 }
 
+/// Output of the discriminator phase.
+struct DiscPhase {
+    stats: DiscStats,
+    /// Mean over updates of `p̄ = mean softmax(Q^c)` on unlabeled expert data (empty without `Q^c`).
+    pbar: Vec<f32>,
+}
+
 /// One iteration's record (also a row of `metrics.csv`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct IterRecord {
@@ -182,6 +189,7 @@ impl IterRecord {
 
 /// The final record of a run (`summary.json`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct TrainSummary {
     /// Method.
     pub algo: String,
@@ -205,6 +213,10 @@ pub struct TrainSummary {
     pub eval_s: f64,
     /// Held-out accuracy of the behaviour classifier.
     pub classifier_accuracy: f32,
+    /// NMI / ENT of the classifier on held-out *expert* data: the ceiling of the metrics.
+    pub expert_nmi: f64,
+    /// See `expert_nmi`.
+    pub expert_ent: f64,
     /// Final `p(c)`.
     pub prior: Vec<f32>,
     /// Final evaluation.
@@ -389,7 +401,7 @@ fn update_discriminator(
     ex: &ExpertData,
     it: usize,
     rng: &mut Rng,
-) -> DiscStats {
+) -> DiscPhase {
     let c = &m.disc;
     let w = disc.body.input_dim();
     let rows = ro.len();
@@ -407,6 +419,8 @@ fn update_discriminator(
     });
     let log_prior: Vec<f32> = latent.probs().iter().map(|p| p.max(1e-12).ln()).collect();
     let mut stats = DiscStats::default();
+    let mut pbar = vec![0.0f32; if disc.qc.is_some() { k } else { 0 }];
+    let mut probs = vec![0.0f32; b * k];
     let mut grads = disc.zero_grads();
     let (mut pass, mut pass2) = (DiscPass::default(), DiscPass::default());
     let (mut x, mut xp) = (Vec::new(), Vec::new());
@@ -471,6 +485,12 @@ fn update_discriminator(
                     .filter(|(z, &y)| crate::metrics::classifier::argmax(z) == y)
                     .count();
                 stats.qc_labeled_acc += hits as f32 / b as f32;
+            }
+            crate::nn::loss::softmax(&qc[b * k..2 * b * k], k, &mut probs);
+            for row in probs.chunks_exact(k) {
+                pbar.iter_mut()
+                    .zip(row)
+                    .for_each(|(a, p)| *a += p / (b * c.updates) as f32);
             }
             if let Some(r) = rim {
                 let t = rim_loss(
@@ -539,7 +559,7 @@ fn update_discriminator(
     ] {
         *v /= u;
     }
-    stats
+    DiscPhase { stats, pbar }
 }
 
 /// Fills `ro.rewards` from the discriminator heads (Algorithm 1, the reward of line 7).
@@ -617,7 +637,7 @@ pub fn train(
     let mut rng = seeded(cfg.seed);
     let mut learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
     let mut opt = DiscOpt::new(&learner.disc, &m.disc);
-    let mut prior_opt = Adam::new(AdamConfig::lr(cfg.ppo.policy_lr), learner.latent.k);
+    let mut prior_opt = Adam::new(AdamConfig::lr(m.prior_lr), learner.latent.k);
     let envs = (0..cfg.ppo.n_envs)
         .map(|_| make_env())
         .collect::<Result<Vec<_>>>()?;
@@ -636,6 +656,12 @@ pub fn train(
         algo: cfg.algo.clone(),
         env: spec.id.clone(),
         classifier_accuracy: classifier.as_ref().map_or(f32::NAN, |c| c.heldout_accuracy),
+        expert_nmi: classifier
+            .as_ref()
+            .map_or(f64::NAN, |c| crate::metrics::nmi(&c.heldout_confusion)),
+        expert_ent: classifier
+            .as_ref()
+            .map_or(f64::NAN, |c| crate::metrics::ent(&c.heldout_confusion)),
         ..Default::default()
     };
     let mut last_eval = None;
@@ -650,7 +676,7 @@ pub fn train(
         );
         let t1 = Instant::now();
         let pi_x = pairs(&ro.obs, &ro.actions, spec.obs_dim, spec.act_dim);
-        let dstats = update_discriminator(
+        let phase = update_discriminator(
             &mut learner.disc,
             &mut opt,
             m,
@@ -661,6 +687,7 @@ pub fn train(
             it,
             &mut rng,
         );
+        let dstats = phase.stats;
         compute_rewards(&learner.disc, m, &learner.latent, &mut ro, &pi_x);
         let t2 = Instant::now();
         learner.ppo.prepare(&mut ro);
@@ -682,7 +709,16 @@ pub fn train(
                 }
             };
             let s = learner.ppo.update(ro_ref, &mut rng, Some(&mut hook));
-            prior_opt.config.lr = learner.ppo.policy_lr();
+            if let (true, Some(r)) = (m.prior_from_rim, m.rim) {
+                if !phase.pbar.is_empty() {
+                    // ∂/∂θ of w·(-Σ p̄ log softmax(θ)) = w·(p(c) - p̄)
+                    let w = r.prior * m.rim_ramp(it);
+                    dtheta
+                        .iter_mut()
+                        .zip(p.iter().zip(&phase.pbar))
+                        .for_each(|(g, (p, q))| *g += w * (p - q));
+                }
+            }
             prior_opt.step(&mut learner.latent.theta, &dtheta);
             s
         } else {

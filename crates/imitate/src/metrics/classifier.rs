@@ -52,6 +52,9 @@ pub struct BehaviourClassifier {
     k: usize,
     /// Accuracy on the held-out rows (of the kept epoch).
     pub heldout_accuracy: f32,
+    /// `confusion[true][predicted]` on the held-out expert rows: fed to
+    /// NMI / ENT it gives the best score an imitator can get with this classifier.
+    pub heldout_confusion: Vec<Vec<f64>>,
     cache: MlpCache,
 }
 
@@ -120,6 +123,7 @@ impl BehaviourClassifier {
             std,
             k,
             heldout_accuracy: 0.0,
+            heldout_confusion: vec![],
             cache: MlpCache::default(),
         };
         let labels: Vec<usize> = d.mode.iter().map(|&m| m.max(0) as usize).collect();
@@ -152,6 +156,15 @@ impl BehaviourClassifier {
         }
         clf.net.params = best.1;
         clf.heldout_accuracy = best.0;
+        let logits = clf
+            .net
+            .forward(&hold_x, hold_y.len(), &mut clf.cache)
+            .to_vec();
+        let mut conf = vec![vec![0.0; k]; k];
+        for (row, &t) in logits.chunks_exact(k).zip(&hold_y) {
+            conf[t][argmax(row)] += 1.0;
+        }
+        clf.heldout_confusion = conf;
         Ok(clf)
     }
 
@@ -229,6 +242,11 @@ impl BehaviourClassifier {
                 .get("heldout_accuracy")
                 .and_then(|s| s.parse().ok())
                 .unwrap_or(f32::NAN),
+            heldout_confusion: st
+                .metadata
+                .get("heldout_confusion")
+                .and_then(|s| serde_json::from_str(s).ok())
+                .unwrap_or_default(),
             net,
             cache: MlpCache::default(),
         })

@@ -23,6 +23,10 @@ pub struct EvalConfig {
     pub repeats: usize,
     /// Evaluate every this many env steps during training (0: only at the end).
     pub every_env_steps: usize,
+    /// Draw the shifting variable ε from U(-1, 1) per episode, as in training.
+    /// Off (default): ε = 0, its mean, so that — like the actions — the
+    /// evaluation is deterministic for each code.
+    pub sample_eps: bool,
 }
 
 impl Default for EvalConfig {
@@ -31,6 +35,7 @@ impl Default for EvalConfig {
             steps_per_code: 1000,
             repeats: 5,
             every_env_steps: 200_000,
+            sample_eps: false,
         }
     }
 }
@@ -84,6 +89,7 @@ pub fn evaluate(
             let mut venv = VecEnv::new(envs, s);
             venv.reset_modes.iter_mut().for_each(|m| *m = Some(j));
             let mut lat = latent.with_fixed_code(j.min(latent.k.max(1) - 1));
+            lat.fixed_eps = if cfg.sample_eps { None } else { Some(0.0) };
             let mut rng = seeded(s);
             let mut ro = Rollout::new(
                 n_envs,

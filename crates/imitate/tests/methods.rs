@@ -1,0 +1,206 @@
+//! Behavioural tests of the adversarial methods on a tiny budget: the 2D task
+//! with two modes, a few thousand demonstration steps and ~24k env steps.
+
+use imitate::algos::trainer::Learner;
+use imitate::algos::{train, TrainConfig};
+use imitate::data::build::build_demo_set;
+use imitate::data::{DemoConfig, DemoSet};
+use imitate::env::{make, make_expert, Env};
+use imitate::metrics::{evaluate, BehaviourClassifier, ClassifierConfig, EvalConfig};
+
+fn params() -> serde_json::Value {
+    serde_json::json!({ "num_modes": 2 })
+}
+
+fn make_env() -> imitate::Result<Box<dyn Env>> {
+    make("trajectory2d", Some(&params()))
+}
+
+fn demos() -> DemoSet {
+    let mut env = make_env().unwrap();
+    let mut ex = make_expert(env.spec()).unwrap();
+    let cfg = DemoConfig {
+        per_mode: 2000,
+        label_fraction: 0.05,
+        ..Default::default()
+    };
+    build_demo_set(env.as_mut(), ex.as_mut(), &cfg, &mut |_, _| {}).unwrap()
+}
+
+fn tiny(algo: &str, seed: u64) -> TrainConfig {
+    let mut c = TrainConfig::for_method(algo).unwrap();
+    c.env_params = params().as_object().unwrap().clone();
+    c.total_env_steps = 24_000;
+    c.seed = seed;
+    c.ppo.n_envs = 16;
+    c.ppo.n_steps = 60;
+    c.ppo.epochs = 10;
+    c.method.disc.updates = 10;
+    c.method.disc.batch = 256;
+    c.eval = EvalConfig {
+        steps_per_code: 1000,
+        repeats: 1,
+        every_env_steps: 0,
+        sample_eps: false,
+    };
+    c
+}
+
+fn classifier(d: &DemoSet) -> BehaviourClassifier {
+    BehaviourClassifier::train(
+        d,
+        &ClassifierConfig {
+            epochs: 5,
+            ..Default::default()
+        },
+        &mut |_, _| {},
+    )
+    .unwrap()
+}
+
+fn final_nmi(algo: &str, seed: u64, d: &DemoSet, clf: &mut BehaviourClassifier) -> f64 {
+    let (s, _) = train(
+        &tiny(algo, seed),
+        &make_env,
+        d,
+        Some(clf),
+        None,
+        &mut |_| {},
+    )
+    .unwrap();
+    s.eval.unwrap().nmi
+}
+
+#[test]
+fn classifier_separates_the_expert_modes() {
+    let d = demos();
+    let clf = classifier(&d);
+    assert!(
+        clf.heldout_accuracy > 0.85,
+        "held-out accuracy {}",
+        clf.heldout_accuracy
+    );
+}
+
+#[test]
+fn labels_let_ess_infogail_separate_modes_that_gail_does_not() {
+    let d = demos();
+    let mut clf = classifier(&d);
+    let ess: Vec<f64> = (0..2)
+        .map(|s| final_nmi("ess-infogail", s, &d, &mut clf))
+        .collect();
+    let gail: Vec<f64> = (0..2).map(|s| final_nmi("gail", s, &d, &mut clf)).collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    eprintln!("NMI ess-infogail {ess:?}, gail {gail:?}");
+    assert!(mean(&ess) > 0.6, "Ess-InfoGAIL NMI {ess:?}");
+    assert!(
+        mean(&ess) > mean(&gail) + 0.3,
+        "Ess-InfoGAIL {ess:?} vs GAIL {gail:?}"
+    );
+}
+
+#[test]
+fn gail_discriminator_learns_and_policy_moves_toward_the_experts() {
+    let d = demos();
+    let mut curve = Vec::new();
+    train(&tiny("gail", 0), &make_env, &d, None, None, &mut |p| {
+        curve.push((p.record.disc.gan_loss, p.record.disc.acc_expert));
+    })
+    .unwrap();
+    // Early on the discriminator wins easily; its loss is well below chance (ln 2).
+    assert!(curve[2].0 < 0.6, "{curve:?}");
+    // As the policy imitates, the discriminator's job gets harder: the loss rises again.
+    let late = curve[curve.len() - 5..].iter().map(|c| c.0).sum::<f32>() / 5.0;
+    assert!(late > curve[2].0, "{curve:?}");
+}
+
+#[test]
+fn checkpoints_restore_the_same_policy() {
+    let d = demos();
+    let mut cfg = tiny("ess-infogail", 3);
+    cfg.total_env_steps = 2000;
+    let (_, learner) = train(&cfg, &make_env, &d, None, None, &mut |_| {}).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("c.safetensors");
+    learner.to_store(&cfg).save(&p).unwrap();
+    let mut back = Learner::new(&cfg, 10, 2, 2, &mut imitate::rng::seeded(99)).unwrap();
+    back.load(&imitate::nn::TensorStore::load(&p).unwrap())
+        .unwrap();
+    assert_eq!(back.ppo.policy.net.params, learner.ppo.policy.net.params);
+    assert_eq!(back.latent.theta, learner.latent.theta);
+    let mut clf = classifier(&d);
+    let mut a = learner;
+    let e = EvalConfig {
+        steps_per_code: 200,
+        repeats: 1,
+        every_env_steps: 0,
+        sample_eps: false,
+    };
+    let r1 = evaluate(
+        &make_env,
+        &mut a.ppo.policy,
+        &a.latent,
+        &mut clf,
+        &e,
+        5,
+        None,
+    )
+    .unwrap();
+    let r2 = evaluate(
+        &make_env,
+        &mut back.ppo.policy,
+        &back.latent,
+        &mut clf,
+        &e,
+        5,
+        None,
+    )
+    .unwrap();
+    assert_eq!(r1, r2);
+}
+
+#[test]
+fn methods_that_need_labels_refuse_unlabeled_demos() {
+    let mut d = demos();
+    d.data = d.data.of_split(imitate::data::Split::Unlabeled);
+    let err = train(
+        &tiny("ess-infogail", 0),
+        &make_env,
+        &d,
+        None,
+        None,
+        &mut |_| {},
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(err.contains("labeled"), "{err}");
+    // InfoGAIL uses no labels and trains.
+    let mut c = tiny("infogail", 0);
+    c.total_env_steps = 960;
+    train(&c, &make_env, &d, None, None, &mut |_| {}).unwrap();
+}
+
+#[test]
+fn ablations_differ_from_the_full_method_only_where_documented() {
+    use imitate::algos::{method, SkillPrior};
+    let full = method("ess-infogail").unwrap();
+    let no_gs = method("ess-infogail-no-gs").unwrap();
+    let no_rim = method("ess-infogail-no-rim").unwrap();
+    assert_eq!(full.skill_prior, SkillPrior::Gumbel);
+    assert_eq!(
+        imitate::algos::MethodConfig {
+            skill_prior: SkillPrior::Gumbel,
+            ..no_gs.clone()
+        },
+        full
+    );
+    assert_eq!(
+        imitate::algos::MethodConfig {
+            rim: full.rim,
+            ..no_rim
+        },
+        full
+    );
+    assert!(method("nope").is_err());
+}
