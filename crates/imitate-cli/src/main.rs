@@ -37,6 +37,8 @@ pub enum Command {
     Train(commands::train::Args),
     /// Recompute the metrics of a saved run and export its evaluation rollouts (.npz).
     Eval(commands::eval::Args),
+    /// Draw a run's trajectories per latent code (beside the experts') and its training curves (PNG).
+    Plot(commands::plot::Args),
     /// Train PPO on one mode's true task reward (a check of the RL side alone).
     TaskPpo(commands::task_ppo::Args),
     /// Summarise run directories into one markdown table (mean ± std over seeds).
@@ -53,6 +55,7 @@ fn main() {
         Command::Train(a) => commands::train::run(a, &ui),
         Command::Eval(a) => commands::eval::run(a, &ui),
         Command::TaskPpo(a) => commands::task_ppo::run(a, &ui),
+        Command::Plot(a) => commands::plot::run(a, &ui),
         Command::Report(a) => commands::report::run(a, &ui),
         Command::List => commands::list(),
     };

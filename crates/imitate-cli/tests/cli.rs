@@ -89,6 +89,16 @@ fn demos_train_eval_round_trip() {
         serde_json::from_str(&std::fs::read_to_string(d.join("run/eval.json")).unwrap()).unwrap();
     assert!(log.contains("NMI"), "{log}");
     assert!(eval["nmi"].as_f64().is_some());
+
+    let (ok, log) = imitate(d, &["plot", "run"]);
+    assert!(ok, "{log}");
+    for f in ["trajectories.png", "curves.png"] {
+        let bytes = std::fs::read(d.join("run").join(f)).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f} is not a PNG");
+        assert!(bytes.len() > 10_000, "{f} looks empty");
+    }
+    let (ok, log) = imitate(d, &["plot", "run"]);
+    assert!(!ok && log.contains("--force"), "{log}");
 }
 
 #[test]
