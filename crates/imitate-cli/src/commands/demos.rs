@@ -9,12 +9,8 @@ use crate::ui::Ui;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Environment (see `imitate list`).
-    #[arg(long, default_value = "trajectory2d")]
-    pub env: String,
-    /// Environment parameter KEY=VALUE (repeatable), e.g. `num_modes=6`.
-    #[arg(long = "env-param", value_name = "KEY=VALUE")]
-    pub env_param: Vec<String>,
+    #[command(flatten)]
+    pub env: super::EnvArgs,
     /// Expert steps per mode before the imbalance is applied.
     #[arg(long, default_value_t = 20_000)]
     pub per_mode: usize,
@@ -39,15 +35,15 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let out = a
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("demos/{}.npz", a.env)));
+        .unwrap_or_else(|| PathBuf::from(format!("demos/{}.npz", a.env.env)));
     if out.exists() && !a.force {
         anyhow::bail!(
             "{} already exists; pass --force to overwrite it",
             out.display()
         );
     }
-    let params = super::env_params(&a.env_param)?;
-    let make = crate::envs::factory(&a.env, &params)?;
+    let params = super::env_params(&a.env.env_param)?;
+    let make = crate::envs::factory(&a.env.env, &params)?;
     let mut env = make()?;
     let mut expert = crate::envs::expert(env.spec())?;
     let cfg = DemoConfig {

@@ -3,13 +3,9 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
-use imitate::algos::trainer::Learner;
-use imitate::algos::TrainConfig;
+use anyhow::Result;
 use imitate::data::npz::{write_npz, Array};
-use imitate::experiment::RunDir;
-use imitate::metrics::{evaluate, BehaviourClassifier, EvalRollouts};
-use imitate::nn::TensorStore;
+use imitate::metrics::{evaluate, EvalRollouts};
 
 use crate::ui::Ui;
 
@@ -35,28 +31,14 @@ pub struct Args {
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
-    let rd = RunDir::open(&a.run_dir)?;
-    let cfg: TrainConfig = rd.read_config()?;
-    let make = crate::envs::factory(&cfg.env, &cfg.env_params)?;
-    let spec = make()?.spec().clone();
-    let ck = rd.checkpoint(&a.checkpoint);
-    let store =
-        TensorStore::load(&ck).with_context(|| format!("loading checkpoint {}", ck.display()))?;
-    let mut learner = Learner::new(
-        &cfg,
-        spec.obs_dim,
-        spec.act_dim,
-        spec.num_modes,
-        &mut imitate::rng::seeded(0),
-    )?;
-    learner.load(&store).with_context(|| {
-        format!(
-            "checkpoint {} does not match the run's config",
-            ck.display()
-        )
-    })?;
-    let mut clf = BehaviourClassifier::load(&rd.checkpoint("classifier"))
-        .context("loading the run's behaviour classifier")?;
+    let super::LoadedRun {
+        dir: rd,
+        cfg,
+        make,
+        spec,
+        mut learner,
+        classifier: mut clf,
+    } = super::load_run(&a.run_dir, &a.checkpoint)?;
     let export = a
         .export
         .clone()

@@ -35,3 +35,59 @@ pub fn env_params(kv: &[String]) -> Result<serde_json::Map<String, serde_json::V
     }
     Ok(m)
 }
+
+/// A saved run, loaded back: its config, env factory, networks and classifier.
+pub struct LoadedRun {
+    pub dir: imitate::experiment::RunDir,
+    pub cfg: imitate::algos::TrainConfig,
+    pub make: Box<dyn Fn() -> imitate::Result<Box<dyn imitate::env::Env>>>,
+    pub spec: imitate::env::EnvSpec,
+    pub learner: imitate::algos::trainer::Learner,
+    pub classifier: imitate::metrics::BehaviourClassifier,
+}
+
+/// Opens `run_dir` and restores checkpoint `checkpoint` and the run's classifier.
+pub fn load_run(run_dir: &std::path::Path, checkpoint: &str) -> Result<LoadedRun> {
+    use anyhow::Context;
+    let dir = imitate::experiment::RunDir::open(run_dir)?;
+    let cfg: imitate::algos::TrainConfig = dir.read_config()?;
+    let make = crate::envs::factory(&cfg.env, &cfg.env_params)?;
+    let spec = make()?.spec().clone();
+    let ck = dir.checkpoint(checkpoint);
+    let store = imitate::nn::TensorStore::load(&ck)
+        .with_context(|| format!("loading checkpoint {}", ck.display()))?;
+    let mut learner = imitate::algos::trainer::Learner::new(
+        &cfg,
+        spec.obs_dim,
+        spec.act_dim,
+        spec.num_modes,
+        &mut imitate::rng::seeded(0),
+    )?;
+    learner.load(&store).with_context(|| {
+        format!(
+            "checkpoint {} does not match the run's config",
+            ck.display()
+        )
+    })?;
+    let classifier = imitate::metrics::BehaviourClassifier::load(&dir.checkpoint("classifier"))
+        .context("loading the run's behaviour classifier")?;
+    Ok(LoadedRun {
+        dir,
+        cfg,
+        make,
+        spec,
+        learner,
+        classifier,
+    })
+}
+
+/// The environment flags shared by several commands.
+#[derive(clap::Args, Debug)]
+pub struct EnvArgs {
+    /// Environment (see `imitate list`).
+    #[arg(long, default_value = "trajectory2d")]
+    pub env: String,
+    /// Environment parameter KEY=VALUE (repeatable), e.g. `num_modes=6`.
+    #[arg(long = "env-param", value_name = "KEY=VALUE")]
+    pub env_param: Vec<String>,
+}

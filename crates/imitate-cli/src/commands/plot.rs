@@ -3,13 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, Context, Result};
-use imitate::algos::trainer::Learner;
-use imitate::algos::TrainConfig;
+use anyhow::{anyhow, Result};
 use imitate::env::Env;
-use imitate::experiment::{read_metrics, RunDir};
-use imitate::metrics::{evaluate, BehaviourClassifier, EvalConfig, EvalRollouts};
-use imitate::nn::TensorStore;
+use imitate::experiment::read_metrics;
+use imitate::metrics::{evaluate, EvalConfig, EvalRollouts};
 use plotters::prelude::*;
 
 use crate::ui::Ui;
@@ -259,27 +256,18 @@ fn curves(rd: &Path, out: &Path) -> Result<()> {
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
         .map_err(|_| anyhow!("bundled font is invalid"))?;
-    let rd = RunDir::open(&a.run_dir)?;
+    let super::LoadedRun {
+        dir: rd,
+        cfg,
+        make,
+        spec,
+        mut learner,
+        classifier: mut clf,
+    } = super::load_run(&a.run_dir, &a.checkpoint)?;
     let traj_png = rd.path().join("trajectories.png");
     let curves_png = rd.path().join("curves.png");
     check_free(&traj_png, a.force)?;
     check_free(&curves_png, a.force)?;
-    let cfg: TrainConfig = rd.read_config()?;
-    let make = crate::envs::factory(&cfg.env, &cfg.env_params)?;
-    let spec = make()?.spec().clone();
-    let ck = rd.checkpoint(&a.checkpoint);
-    let store =
-        TensorStore::load(&ck).with_context(|| format!("loading checkpoint {}", ck.display()))?;
-    let mut learner = Learner::new(
-        &cfg,
-        spec.obs_dim,
-        spec.act_dim,
-        spec.num_modes,
-        &mut imitate::rng::seeded(0),
-    )?;
-    learner.load(&store)?;
-    let mut clf = BehaviourClassifier::load(&rd.checkpoint("classifier"))
-        .context("loading the run's behaviour classifier")?;
     let ecfg = EvalConfig {
         steps_per_code: a.episodes * spec.max_steps,
         repeats: 1,

@@ -7,12 +7,8 @@ use crate::ui::Ui;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Environment.
-    #[arg(long, default_value = "trajectory2d")]
-    pub env: String,
-    /// Environment parameter KEY=VALUE (repeatable).
-    #[arg(long = "env-param", value_name = "KEY=VALUE")]
-    pub env_param: Vec<String>,
+    #[command(flatten)]
+    pub env: super::EnvArgs,
     /// Mode whose reward is optimised.
     #[arg(long, default_value_t = 0)]
     pub mode: usize,
@@ -29,7 +25,7 @@ pub struct Args {
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let cfg: PpoConfig = crate::overrides::apply(&PpoConfig::default(), &a.set)?;
-    let make = crate::envs::factory(&a.env, &super::env_params(&a.env_param)?)?;
+    let make = crate::envs::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
     let pb = ui.bar(a.iterations as u64, "ppo");
     let t = std::time::Instant::now();
     let mut last = 0.0;
