@@ -204,3 +204,13 @@ fn ablations_differ_from_the_full_method_only_where_documented() {
     );
     assert!(method("nope").is_err());
 }
+
+#[test]
+fn every_method_config_survives_a_toml_round_trip() {
+    // A run's config.toml must rebuild exactly the method that was trained.
+    for (name, _) in imitate::algos::METHODS {
+        let cfg = TrainConfig::for_method(name).unwrap();
+        let back: TrainConfig = toml::from_str(&toml::to_string(&cfg).unwrap()).unwrap();
+        assert_eq!(back, cfg, "{name}");
+    }
+}

@@ -28,7 +28,7 @@ pub fn config() -> MethodConfig {
         info_reward_coef: 0.1,
         eps_reward_coef: 0.1,
         qc_labeled_coef: 1.0,
-        rim: Some(RimWeights::default()),
+        rim: RimWeights::default(),
         ..gail::config()
     }
 }
@@ -44,7 +44,7 @@ pub fn config_no_gs() -> MethodConfig {
 /// Ess-InfoGAIL\RIM: no RIM term.
 pub fn config_no_rim() -> MethodConfig {
     MethodConfig {
-        rim: None,
+        rim: RimWeights::OFF,
         ..config()
     }
 }

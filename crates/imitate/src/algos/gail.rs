@@ -9,7 +9,7 @@
 //! given a uniform one-hot code that nothing rewards it to use, so its NMI
 //! measures how much the codes separate modes by accident.
 
-use super::{DiscConfig, MethodConfig, RewardForm, SkillPrior};
+use super::{DiscConfig, MethodConfig, RewardForm, RimWeights, SkillPrior};
 
 /// GAIL's settings.
 pub fn config() -> MethodConfig {
@@ -26,7 +26,7 @@ pub fn config() -> MethodConfig {
         task_reward_coef: 0.005,
         qc_policy_coef: 0.0,
         qc_labeled_coef: 0.0,
-        rim: None,
+        rim: RimWeights::OFF,
         rim_ramp_start: 20,
         rim_ramp_len: 50,
         disc: DiscConfig::default(),

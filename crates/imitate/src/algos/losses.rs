@@ -52,6 +52,27 @@ pub struct RimWeights {
     pub prior: f32,
 }
 
+impl RimWeights {
+    /// No RIM term.
+    pub const OFF: RimWeights = RimWeights {
+        cond_entropy: 0.0,
+        marginal: 0.0,
+        prior: 0.0,
+    };
+    /// Whether any term has weight.
+    pub fn is_on(&self) -> bool {
+        self.cond_entropy != 0.0 || self.marginal != 0.0 || self.prior != 0.0
+    }
+    /// The weights scaled by `s`.
+    pub fn scaled(&self, s: f32) -> RimWeights {
+        RimWeights {
+            cond_entropy: self.cond_entropy * s,
+            marginal: self.marginal * s,
+            prior: self.prior * s,
+        }
+    }
+}
+
 impl Default for RimWeights {
     fn default() -> Self {
         RimWeights {

@@ -101,8 +101,8 @@ pub struct MethodConfig {
     pub qc_policy_coef: f32,
     /// Weight of the supervised cross-entropy of `Q^c` on labeled expert data (L_IS¹).
     pub qc_labeled_coef: f32,
-    /// RIM on unlabeled expert data (`None`: off).
-    pub rim: Option<RimWeights>,
+    /// RIM on unlabeled expert data (all weights zero: off).
+    pub rim: RimWeights,
     /// Iteration at which the RIM weights start ramping up from 0.
     pub rim_ramp_start: usize,
     /// Iterations over which they reach full weight.
@@ -127,7 +127,7 @@ impl MethodConfig {
         self.skill_prior != SkillPrior::None
             && (self.qc_policy_coef > 0.0
                 || self.qc_labeled_coef > 0.0
-                || self.rim.is_some()
+                || self.rim.is_on()
                 || self.info_reward_coef > 0.0)
     }
     /// RIM weight multiplier at iteration `it` (linear ramp).

@@ -409,14 +409,7 @@ fn update_discriminator(
     let k = latent.k;
     let ld = ro.latent_dim;
     let use_lab = disc.qc.is_some() && m.qc_labeled_coef > 0.0 && !ex.lab_y.is_empty();
-    let rim = m.rim.filter(|_| disc.qc.is_some()).map(|r| {
-        let s = m.rim_ramp(it);
-        super::RimWeights {
-            cond_entropy: r.cond_entropy * s,
-            marginal: r.marginal * s,
-            prior: r.prior * s,
-        }
-    });
+    let rim = Some(m.rim.scaled(m.rim_ramp(it))).filter(|r| disc.qc.is_some() && r.is_on());
     let log_prior: Vec<f32> = latent.probs().iter().map(|p| p.max(1e-12).ln()).collect();
     let mut stats = DiscStats::default();
     let mut pbar = vec![0.0f32; if disc.qc.is_some() { k } else { 0 }];
@@ -709,10 +702,10 @@ pub fn train(
                 }
             };
             let s = learner.ppo.update(ro_ref, &mut rng, Some(&mut hook));
-            if let (true, Some(r)) = (m.prior_from_rim, m.rim) {
+            if m.prior_from_rim && m.rim.prior != 0.0 {
                 if !phase.pbar.is_empty() {
                     // ∂/∂θ of w·(-Σ p̄ log softmax(θ)) = w·(p(c) - p̄)
-                    let w = r.prior * m.rim_ramp(it);
+                    let w = m.rim.prior * m.rim_ramp(it);
                     dtheta
                         .iter_mut()
                         .zip(p.iter().zip(&phase.pbar))

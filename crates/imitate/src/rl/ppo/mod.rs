@@ -26,6 +26,8 @@ use loss::{clipped_surrogate, explained_variance, normalize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct KlSchedule {
+    /// Adapt the learning rate at all (off: fixed rates).
+    pub enabled: bool,
     /// Desired approximate KL per epoch.
     pub target: f32,
     /// Multiplicative step of the learning rate.
@@ -39,6 +41,7 @@ pub struct KlSchedule {
 impl Default for KlSchedule {
     fn default() -> Self {
         KlSchedule {
+            enabled: true,
             target: 0.01,
             factor: 1.5,
             min_lr: 1e-5,
@@ -80,8 +83,8 @@ pub struct PpoConfig {
     pub value_lr: f32,
     /// Normalise advantages over the batch.
     pub normalize_advantages: bool,
-    /// KL-adaptive learning rate (none: fixed rates).
-    pub kl_schedule: Option<KlSchedule>,
+    /// KL-adaptive learning rate.
+    pub kl_schedule: KlSchedule,
     /// Hidden widths of the value network.
     pub value_hidden: Vec<usize>,
     /// The policy network.
@@ -105,7 +108,7 @@ impl Default for PpoConfig {
             policy_lr: 3e-3,
             value_lr: 3e-3,
             normalize_advantages: true,
-            kl_schedule: Some(KlSchedule::default()),
+            kl_schedule: KlSchedule::default(),
             value_hidden: vec![64, 64],
             policy: PolicyConfig::default(),
         }
@@ -308,7 +311,7 @@ impl Ppo {
             }
             epoch_kl /= n_mb as f32;
             stats.approx_kl = epoch_kl;
-            if let Some(k) = c.kl_schedule {
+            if let (true, k) = (c.kl_schedule.enabled, c.kl_schedule) {
                 let lr = &mut self.pi_opt.config.lr;
                 if epoch_kl > 2.0 * k.target {
                     *lr = (*lr / k.factor).max(k.min_lr);
