@@ -79,6 +79,18 @@ pub struct DiscGrads {
 }
 
 impl DiscGrads {
+    /// Adds `other` element-wise.
+    pub fn add(&mut self, other: &DiscGrads) {
+        for (a, b) in [
+            (&mut self.body, &other.body),
+            (&mut self.d, &other.d),
+            (&mut self.qc, &other.qc),
+            (&mut self.qe, &other.qe),
+        ] {
+            a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+        }
+    }
+
     /// Sets everything to zero.
     pub fn zero(&mut self) {
         for g in [&mut self.body, &mut self.d, &mut self.qc, &mut self.qe] {
@@ -227,6 +239,95 @@ impl Discriminator {
     }
 }
 
+/// A forward pass split by rows over up to `threads` scoped threads, with
+/// the heads' outputs gathered in row order. The split is fixed by the row
+/// count, so results do not depend on scheduling.
+#[derive(Clone, Debug, Default)]
+pub struct SplitPass {
+    parts: Vec<DiscPass>,
+    /// Row ranges of the parts.
+    ranges: Vec<std::ops::Range<usize>>,
+    grads: Vec<DiscGrads>,
+    /// `[n]` D logits.
+    pub d: Vec<f32>,
+    /// `[n, K]` skill logits (empty without the head).
+    pub qc: Vec<f32>,
+    /// `[n, eps_dim]` ε estimates (empty without the head).
+    pub qe: Vec<f32>,
+}
+
+impl SplitPass {
+    /// Forward on `x: [n, in]`.
+    pub fn forward(&mut self, disc: &Discriminator, x: &[f32], n: usize, threads: usize) {
+        let w = disc.body.input_dim();
+        let parts = threads.clamp(1, n.max(1));
+        let chunk = n.div_ceil(parts);
+        self.ranges = (0..n)
+            .step_by(chunk.max(1))
+            .map(|s| s..(s + chunk).min(n))
+            .collect();
+        self.parts.resize_with(self.ranges.len(), DiscPass::default);
+        if self.ranges.len() <= 1 {
+            disc.forward(x, n, &mut self.parts[0]);
+        } else {
+            std::thread::scope(|sc| {
+                for (p, r) in self.parts.iter_mut().zip(&self.ranges) {
+                    let xs = &x[r.start * w..r.end * w];
+                    let len = r.len();
+                    sc.spawn(move || disc.forward(xs, len, p));
+                }
+            });
+        }
+        self.d.clear();
+        self.qc.clear();
+        self.qe.clear();
+        for p in &self.parts {
+            self.d.extend_from_slice(p.d());
+            self.qc.extend_from_slice(p.qc());
+            self.qe.extend_from_slice(p.qe());
+        }
+    }
+
+    /// Backward of the last forward; gradients w.r.t. the gathered outputs, added to `grads`.
+    pub fn backward(
+        &mut self,
+        disc: &Discriminator,
+        dd: Option<&[f32]>,
+        dqc: Option<&[f32]>,
+        dqe: Option<&[f32]>,
+        grads: &mut DiscGrads,
+    ) {
+        let k = disc.qc.as_ref().map_or(0, |m| m.output_dim());
+        let e = disc.qe.as_ref().map_or(0, |m| m.output_dim());
+        if self.parts.len() == 1 {
+            disc.backward(&mut self.parts[0], dd, dqc, dqe, grads);
+            return;
+        }
+        if self.grads.len() != self.parts.len() {
+            self.grads = vec![disc.zero_grads(); self.parts.len()];
+        }
+        std::thread::scope(|sc| {
+            for ((p, r), g) in self
+                .parts
+                .iter_mut()
+                .zip(&self.ranges)
+                .zip(self.grads.iter_mut())
+            {
+                let dd = dd.map(|v| &v[r.clone()]);
+                let dqc = dqc.map(|v| &v[r.start * k..r.end * k]);
+                let dqe = dqe.map(|v| &v[r.start * e..r.end * e]);
+                sc.spawn(move || {
+                    g.zero();
+                    disc.backward(p, dd, dqc, dqe, g);
+                });
+            }
+        });
+        for g in &self.grads {
+            grads.add(g);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -277,6 +378,34 @@ mod tests {
                 "param {i}: fd {fd} vs {}",
                 g.body[i]
             );
+        }
+    }
+
+    #[test]
+    fn split_pass_matches_one_pass() {
+        let mut rng = seeded(5);
+        let shape = DiscShape {
+            hidden: vec![8, 8],
+            ..Default::default()
+        };
+        let disc = Discriminator::new(3, 4, 1, &shape, &mut rng).unwrap();
+        let n = 7;
+        let x: Vec<f32> = (0..n * 3).map(|_| normal(&mut rng)).collect();
+        let dd: Vec<f32> = (0..n).map(|_| normal(&mut rng)).collect();
+        let dq: Vec<f32> = (0..n * 4).map(|_| normal(&mut rng)).collect();
+        let de: Vec<f32> = (0..n).map(|_| normal(&mut rng)).collect();
+        let mut one = DiscPass::default();
+        disc.forward(&x, n, &mut one);
+        let mut g1 = disc.zero_grads();
+        disc.backward(&mut one, Some(&dd), Some(&dq), Some(&de), &mut g1);
+        let mut sp = SplitPass::default();
+        sp.forward(&disc, &x, n, 2);
+        assert_eq!(sp.d, one.d());
+        assert_eq!(sp.qc, one.qc());
+        let mut g2 = disc.zero_grads();
+        sp.backward(&disc, Some(&dd), Some(&dq), Some(&de), &mut g2);
+        for (a, b) in g1.body.iter().zip(&g2.body).chain(g1.qc.iter().zip(&g2.qc)) {
+            assert!((a - b).abs() < 1e-5 * (1.0 + a.abs()), "{a} vs {b}");
         }
     }
 }

@@ -23,7 +23,7 @@ use std::time::Instant;
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use super::discriminator::{DiscGrads, DiscPass, Discriminator};
+use super::discriminator::{DiscGrads, Discriminator, SplitPass};
 use super::latent::{LatentSpace, SkillPrior};
 use super::losses::{gumbel_softmax_backward, rim_loss};
 use super::MethodConfig;
@@ -54,6 +54,10 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Threads for stepping the envs (1: the main thread).
     pub env_threads: usize,
+    /// Threads for the discriminator's batches and for PPO (the value network
+    /// trains beside the policy). Results depend on this number (the order of
+    /// sums changes) but not on scheduling.
+    pub threads: usize,
     /// Save a checkpoint every this many iterations (0: only the final one).
     pub checkpoint_every: usize,
     /// The method's components and weights.
@@ -75,6 +79,7 @@ impl Default for TrainConfig {
             total_env_steps: 2_000_000,
             seed: 0,
             env_threads: 1,
+            threads: 2,
             checkpoint_every: 0,
             method: MethodConfig::default(),
             ppo: PpoConfig::default(),
@@ -400,6 +405,7 @@ fn update_discriminator(
     pi_x: &[f32],
     ex: &ExpertData,
     it: usize,
+    threads: usize,
     rng: &mut Rng,
 ) -> DiscPhase {
     let c = &m.disc;
@@ -415,7 +421,7 @@ fn update_discriminator(
     let mut pbar = vec![0.0f32; if disc.qc.is_some() { k } else { 0 }];
     let mut probs = vec![0.0f32; b * k];
     let mut grads = disc.zero_grads();
-    let (mut pass, mut pass2) = (DiscPass::default(), DiscPass::default());
+    let (mut pass, mut pass2) = (SplitPass::default(), SplitPass::default());
     let (mut x, mut xp) = (Vec::new(), Vec::new());
     let (mut idx_pi, mut idx_u, mut idx_l) = (Vec::new(), Vec::new(), Vec::new());
     let zeros = vec![0.0f32; b];
@@ -429,8 +435,8 @@ fn update_discriminator(
             sample_rows(&ex.lab, w, ex.lab_y.len(), b, rng, &mut x, &mut idx_l);
         }
         let n = x.len() / w;
-        disc.forward(&x, n, &mut pass);
-        let d = pass.d().to_vec();
+        pass.forward(disc, &x, n, threads);
+        let d = pass.d.clone();
         let mut dd = vec![0.0f32; n];
         let gl = bce_with_logits(&d[..b], &zeros, 0.5 * c.gan_coef, &mut dd[..b])
             + bce_with_logits(&d[b..2 * b], &ones, 0.5 * c.gan_coef, &mut dd[b..2 * b]);
@@ -441,7 +447,7 @@ fn update_discriminator(
         // Q^ε: L1 regression of the policy's ε.
         let dqe = disc.qe.as_ref().map(|_| {
             let e = m.eps_dim;
-            let qe = pass.qe();
+            let qe = &pass.qe;
             let eps: Vec<f32> = idx_pi
                 .iter()
                 .flat_map(|&r| ro.latent[r * ld + k..r * ld + k + e].iter().cloned())
@@ -453,7 +459,7 @@ fn update_discriminator(
 
         // Q^c: posterior on policy data, supervised on labeled data, RIM on unlabeled data.
         let dqc = disc.qc.as_ref().map(|_| {
-            let qc = pass.qc();
+            let qc = &pass.qc;
             let mut g = vec![0.0; n * k];
             let codes: Vec<usize> = idx_pi
                 .iter()
@@ -508,27 +514,21 @@ fn update_discriminator(
                     .iter()
                     .map(|v| v + c.gp_sigma * normal(rng)),
             );
-            disc.forward(&xp, b, &mut pass2);
+            pass2.forward(disc, &xp, b, threads);
             let s2 = c.gp_sigma * c.gp_sigma;
             let mut dd2 = vec![0.0; b];
             let mut pen = 0.0;
             for i in 0..b {
-                let diff = pass2.d()[i] - d[b + i];
+                let diff = pass2.d[i] - d[b + i];
                 pen += diff * diff / s2;
                 let g = c.gp_coef * 2.0 * diff / (s2 * b as f32);
                 dd2[i] = g;
                 dd[b + i] -= g;
             }
             stats.grad_penalty += pen / b as f32;
-            disc.backward(&mut pass2, Some(&dd2), None, None, &mut grads);
+            pass2.backward(disc, Some(&dd2), None, None, &mut grads);
         }
-        disc.backward(
-            &mut pass,
-            Some(&dd),
-            dqc.as_deref(),
-            dqe.as_deref(),
-            &mut grads,
-        );
+        pass.backward(disc, Some(&dd), dqc.as_deref(), dqe.as_deref(), &mut grads);
         l2_weights(&disc.body, c.weight_reg, &mut grads.body);
         l2_weights(&disc.d, c.weight_reg + c.logit_reg, &mut grads.d);
         if let Some(q) = &disc.qc {
@@ -562,23 +562,22 @@ fn compute_rewards(
     latent: &LatentSpace,
     ro: &mut Rollout,
     pi_x: &[f32],
+    threads: usize,
 ) {
     let rows = ro.len();
-    let mut pass = DiscPass::default();
-    disc.forward(pi_x, rows, &mut pass);
+    let mut pass = SplitPass::default();
+    pass.forward(disc, pi_x, rows, threads);
     let (k, e, ld) = (latent.k, m.eps_dim, ro.latent_dim);
     let mut lp = vec![0.0; k];
     for r in 0..rows {
-        let mut rew = m.reward.reward(pass.d()[r]) + m.task_reward_coef * ro.env_reward[r];
+        let mut rew = m.reward.reward(pass.d[r]) + m.task_reward_coef * ro.env_reward[r];
         let z = &ro.latent[r * ld..(r + 1) * ld];
         if m.info_reward_coef > 0.0 && disc.qc.is_some() {
-            log_softmax(&pass.qc()[r * k..(r + 1) * k], k, &mut lp);
+            log_softmax(&pass.qc[r * k..(r + 1) * k], k, &mut lp);
             rew += m.info_reward_coef * lp[latent.code_of(z)];
         }
         if m.eps_reward_coef > 0.0 && disc.qe.is_some() {
-            let err: f32 = (0..e)
-                .map(|j| (pass.qe()[r * e + j] - z[k + j]).abs())
-                .sum();
+            let err: f32 = (0..e).map(|j| (pass.qe[r * e + j] - z[k + j]).abs()).sum();
             rew -= m.eps_reward_coef * err;
         }
         ro.rewards[r] = rew;
@@ -629,6 +628,7 @@ pub fn train(
     }
     let mut rng = seeded(cfg.seed);
     let mut learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
+    learner.ppo.threads = cfg.threads.max(1);
     let mut opt = DiscOpt::new(&learner.disc, &m.disc);
     let mut prior_opt = Adam::new(AdamConfig::lr(m.prior_lr), learner.latent.k);
     let envs = (0..cfg.ppo.n_envs)
@@ -678,10 +678,18 @@ pub fn train(
             &pi_x,
             &ex,
             it,
+            cfg.threads.max(1),
             &mut rng,
         );
         let dstats = phase.stats;
-        compute_rewards(&learner.disc, m, &learner.latent, &mut ro, &pi_x);
+        compute_rewards(
+            &learner.disc,
+            m,
+            &learner.latent,
+            &mut ro,
+            &pi_x,
+            cfg.threads.max(1),
+        );
         let t2 = Instant::now();
         learner.ppo.prepare(&mut ro);
         let ppo_stats = if m.skill_prior == SkillPrior::Gumbel {

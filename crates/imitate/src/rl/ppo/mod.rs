@@ -183,6 +183,8 @@ pub struct Ppo {
     v_opt: Adam,
     pi_cache: MlpCache,
     v_cache: MlpCache,
+    /// 2 or more: the value network trains on its own thread beside the policy.
+    pub threads: usize,
 }
 
 impl Ppo {
@@ -208,6 +210,7 @@ impl Ppo {
             value,
             pi_cache: MlpCache::default(),
             v_cache: MlpCache::default(),
+            threads: 1,
         })
     }
 
@@ -255,51 +258,80 @@ impl Ppo {
                 gather(&ro.logp, 1, idx, &mut lp_old);
                 gather(&adv, 1, idx, &mut ad);
                 gather(&ro.returns, 1, idx, &mut ret);
-                // Policy: [m, in] -> mean [m, a]
-                let mean = self.policy.net.forward(&x, m, &mut self.pi_cache).to_vec();
-                let mut lp_new = vec![0.0; m];
-                gaussian_log_prob(&mean, &self.policy.log_std, &u, &mut lp_new);
-                let mut dlogp = vec![0.0; m];
-                let s =
-                    clipped_surrogate(&lp_new, &lp_old, &ad, c.clip, c.surrogate_coef, &mut dlogp);
-                let mut dmean = vec![0.0; m * a];
-                g_pi.fill(0.0);
-                g_std.fill(0.0);
-                gaussian_log_prob_backward(
-                    &mean,
-                    &self.policy.log_std,
-                    &u,
-                    &dlogp,
-                    &mut dmean,
-                    &mut g_std,
-                );
-                // entropy bonus: ∂H/∂log_std = 1
-                g_std.iter_mut().for_each(|g| *g -= c.entropy_coef);
-                let mut dx = if hook.is_some() {
-                    vec![0.0; m * inp]
-                } else {
-                    vec![]
-                };
-                self.policy.net.backward(
-                    &mut self.pi_cache,
-                    &dmean,
-                    &mut g_pi,
-                    if hook.is_some() { Some(&mut dx) } else { None },
-                );
-                if let Some(h) = hook.as_mut() {
-                    h(epoch, idx, &dx);
-                }
-                let gn = clip_global_norm(&mut [&mut g_pi, &mut g_std], c.max_grad_norm);
-                self.pi_opt.step(&mut self.policy.net.params, &g_pi);
-                self.std_opt.step(&mut self.policy.log_std, &g_std);
-                // Value: [m, in] -> [m, 1]
-                let v = self.value.forward(&x, m, &mut self.v_cache).to_vec();
-                let mut dv = vec![0.0; m];
-                let vl = crate::nn::loss::mse(&v, &ret, c.value_coef, &mut dv);
-                g_v.fill(0.0);
-                self.value.backward(&mut self.v_cache, &dv, &mut g_v, None);
-                clip_global_norm(&mut [&mut g_v], c.max_grad_norm);
-                self.v_opt.step(&mut self.value.params, &g_v);
+                let threads = self.threads;
+                let (value, v_opt, v_cache) = (&mut self.value, &mut self.v_opt, &mut self.v_cache);
+                let (xr, retr, gv) = (&x, &ret, &mut g_v);
+                let mut value_job = Some(move || {
+                    value_step(
+                        value,
+                        v_opt,
+                        v_cache,
+                        xr,
+                        retr,
+                        gv,
+                        c.value_coef,
+                        c.max_grad_norm,
+                    )
+                });
+                let (vl, (s, gn)) = std::thread::scope(|sc| {
+                    // The value network trains beside the policy when there is a thread for it.
+                    let handle = if threads > 1 {
+                        value_job.take().map(|j| sc.spawn(j))
+                    } else {
+                        None
+                    };
+                    let (s, gn) = {
+                        // Policy: [m, in] -> mean [m, a]
+                        let mean = self.policy.net.forward(&x, m, &mut self.pi_cache).to_vec();
+                        let mut lp_new = vec![0.0; m];
+                        gaussian_log_prob(&mean, &self.policy.log_std, &u, &mut lp_new);
+                        let mut dlogp = vec![0.0; m];
+                        let s = clipped_surrogate(
+                            &lp_new,
+                            &lp_old,
+                            &ad,
+                            c.clip,
+                            c.surrogate_coef,
+                            &mut dlogp,
+                        );
+                        let mut dmean = vec![0.0; m * a];
+                        g_pi.fill(0.0);
+                        g_std.fill(0.0);
+                        gaussian_log_prob_backward(
+                            &mean,
+                            &self.policy.log_std,
+                            &u,
+                            &dlogp,
+                            &mut dmean,
+                            &mut g_std,
+                        );
+                        // entropy bonus: ∂H/∂log_std = 1
+                        g_std.iter_mut().for_each(|g| *g -= c.entropy_coef);
+                        let mut dx = if hook.is_some() {
+                            vec![0.0; m * inp]
+                        } else {
+                            vec![]
+                        };
+                        self.policy.net.backward(
+                            &mut self.pi_cache,
+                            &dmean,
+                            &mut g_pi,
+                            if hook.is_some() { Some(&mut dx) } else { None },
+                        );
+                        if let Some(h) = hook.as_mut() {
+                            h(epoch, idx, &dx);
+                        }
+                        let gn = clip_global_norm(&mut [&mut g_pi, &mut g_std], c.max_grad_norm);
+                        self.pi_opt.step(&mut self.policy.net.params, &g_pi);
+                        self.std_opt.step(&mut self.policy.log_std, &g_std);
+                        (s, gn)
+                    };
+                    let vl = match handle {
+                        Some(h) => h.join().expect("value update thread panicked"),
+                        None => (value_job.take().expect("value step runs once"))(),
+                    };
+                    (vl, (s, gn))
+                });
 
                 stats.policy_loss += s.loss;
                 stats.value_loss += vl;
@@ -351,6 +383,29 @@ impl Ppo {
         self.policy.load_from(store)?;
         self.value.load("value", store)
     }
+}
+
+/// One value-network step on `x: [m, in]` toward `ret: [m]`; returns the MSE.
+#[allow(clippy::too_many_arguments)]
+fn value_step(
+    value: &mut Mlp,
+    opt: &mut Adam,
+    cache: &mut MlpCache,
+    x: &[f32],
+    ret: &[f32],
+    grads: &mut [f32],
+    coef: f32,
+    max_norm: f32,
+) -> f32 {
+    // [m, in] -> [m, 1]
+    let v = value.forward(x, ret.len(), cache).to_vec();
+    let mut dv = vec![0.0; v.len()];
+    let loss = crate::nn::loss::mse(&v, ret, coef, &mut dv);
+    grads.fill(0.0);
+    value.backward(cache, &dv, grads, None);
+    clip_global_norm(&mut [grads], max_norm);
+    opt.step(&mut value.params, grads);
+    loss
 }
 
 /// `out[j] = src[idx[j]]` for rows of width `w`.
