@@ -109,6 +109,8 @@ fn bad_input_gives_clear_errors() {
     assert!(!ok && log.contains("unknown environment `nope`"), "{log}");
     let (ok, log) = imitate(d, &["train", "--demos", "missing.npz", "--out", "r"]);
     assert!(!ok && log.contains("missing.npz"), "{log}");
+    // A failed start leaves no run directory behind that would need --force.
+    assert!(!d.join("r").exists());
     let (ok, log) = imitate(d, &["train", "--algo", "nope", "--out", "r2"]);
     assert!(!ok && log.contains("unknown method"), "{log}");
     let (ok, log) = imitate(d, &["train", "--set", "ppo.nope=1", "--out", "r3"]);

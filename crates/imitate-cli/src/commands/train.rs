@@ -94,11 +94,18 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}-s{}", cfg.algo, cfg.env, cfg.seed)));
+    // Read and check every input before anything is written.
+    let given = match &a.demos {
+        Some(p) => Some(
+            DemoSet::load_for(p, &spec)
+                .with_context(|| format!("loading demonstrations {}", p.display()))?,
+        ),
+        None => None,
+    };
     let mut run = RunDir::create(&out, a.force)?;
     run.write_config(&cfg)?;
-    let demos = match &a.demos {
-        Some(p) => DemoSet::load_for(p, &spec)
-            .with_context(|| format!("loading demonstrations {}", p.display()))?,
+    let demos = match given {
+        Some(d) => d,
         None => {
             let mut env = make()?;
             let mut ex = crate::envs::expert(&spec)

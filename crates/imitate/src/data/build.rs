@@ -250,4 +250,31 @@ mod tests {
         let err = DemoSet::load(&p).unwrap_err().to_string();
         assert!(err.contains("missing key"), "{err}");
     }
+
+    #[test]
+    fn non_finite_or_out_of_range_rows_are_refused() {
+        let mut env = make("trajectory2d", None).unwrap();
+        let mut ex = make_expert(env.spec()).unwrap();
+        let cfg = DemoConfig {
+            per_mode: 100,
+            ..Default::default()
+        };
+        let good = build_demo_set(env.as_mut(), ex.as_mut(), &cfg, &mut |_, _| {}).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let mut bad = good.clone();
+        bad.data.obs[3] = f32::NAN;
+        let err = bad
+            .save(&dir.path().join("nan.npz"), false)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("non-finite value in obs"), "{err}");
+        let mut bad = good.clone();
+        bad.data.label[0] = 7;
+        let err = bad
+            .save(&dir.path().join("label.npz"), false)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("label 7"), "{err}");
+        assert!(!dir.path().join("nan.npz").exists());
+    }
 }

@@ -14,6 +14,7 @@
 //! | `env_id` | str | `()` | environment registry name |
 //! | `env_params` | str | `()` | the environment's parameters as JSON |
 //! | `info` | str | `()` | how the set was built (JSON; informational) |
+//! | `num_modes` | i64 | `[1]` | number of behaviour modes `K` of the env |
 //! | `format_version` | i64 | `[1]` | 1 |
 //!
 //! In Python: `d = numpy.load("demos.npz"); d["obs"][d["split"] == 0]`.
