@@ -2,13 +2,13 @@
 //! the MuJoCo crate provides them, its tasks).
 
 use anyhow::Result;
-use imitate::env::{self, Env, EnvSpec, Expert};
+use imitate::env::{self, EnvSpec, Expert};
 
 /// A factory of identical envs for `name` with `params` (JSON table, may be empty).
 pub fn factory(
     name: &str,
     params: &serde_json::Map<String, serde_json::Value>,
-) -> Result<Box<dyn Fn() -> imitate::Result<Box<dyn Env>>>> {
+) -> Result<env::EnvFactory> {
     let p = if params.is_empty() {
         None
     } else {

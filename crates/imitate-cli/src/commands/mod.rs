@@ -40,7 +40,7 @@ pub fn env_params(kv: &[String]) -> Result<serde_json::Map<String, serde_json::V
 pub struct LoadedRun {
     pub dir: imitate::experiment::RunDir,
     pub cfg: imitate::algos::TrainConfig,
-    pub make: Box<dyn Fn() -> imitate::Result<Box<dyn imitate::env::Env>>>,
+    pub make: imitate::env::EnvFactory,
     pub spec: imitate::env::EnvSpec,
     pub learner: imitate::algos::trainer::Learner,
     pub classifier: imitate::metrics::BehaviourClassifier,

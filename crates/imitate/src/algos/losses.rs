@@ -105,7 +105,7 @@ pub fn rim_loss(
     scale: f32,
     grad: &mut [f32],
 ) -> RimTerms {
-    assert!(z.len() % k == 0 && grad.len() == z.len() && log_prior.len() == k);
+    assert!(z.len().is_multiple_of(k) && grad.len() == z.len() && log_prior.len() == k);
     let n = z.len() / k;
     let inv_n = 1.0 / n.max(1) as f32;
     let cond = crate::nn::loss::softmax_entropy(z, k, scale * w.cond_entropy, grad);

@@ -710,15 +710,13 @@ pub fn train(
                 }
             };
             let s = learner.ppo.update(ro_ref, &mut rng, Some(&mut hook));
-            if m.prior_from_rim && m.rim.prior != 0.0 {
-                if !phase.pbar.is_empty() {
-                    // ∂/∂θ of w·(-Σ p̄ log softmax(θ)) = w·(p(c) - p̄)
-                    let w = m.rim.prior * m.rim_ramp(it);
-                    dtheta
-                        .iter_mut()
-                        .zip(p.iter().zip(&phase.pbar))
-                        .for_each(|(g, (p, q))| *g += w * (p - q));
-                }
+            if m.prior_from_rim && m.rim.prior != 0.0 && !phase.pbar.is_empty() {
+                // ∂/∂θ of w·(-Σ p̄ log softmax(θ)) = w·(p(c) - p̄)
+                let w = m.rim.prior * m.rim_ramp(it);
+                dtheta
+                    .iter_mut()
+                    .zip(p.iter().zip(&phase.pbar))
+                    .for_each(|(g, (p, q))| *g += w * (p - q));
             }
             prior_opt.step(&mut learner.latent.theta, &dtheta);
             s
@@ -794,7 +792,7 @@ pub fn train(
     summary.env_steps_per_s = summary.env_steps as f64 / summary.wall_s;
     summary.prior = learner.latent.probs();
     summary.eval = last_eval;
-    if let Some(rd) = run.as_deref_mut() {
+    if let Some(rd) = run {
         learner.to_store(cfg).save(&rd.checkpoint("final"))?;
         rd.write_summary(&summary)?;
     }

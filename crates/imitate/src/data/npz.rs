@@ -328,7 +328,7 @@ mod tests {
         // A header as numpy writes it for float64.
         let mut raw = b"\x93NUMPY\x01\x00".to_vec();
         let mut h = "{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }".to_string();
-        while (10 + h.len() + 1) % 64 != 0 {
+        while !(10 + h.len() + 1).is_multiple_of(64) {
             h.push(' ');
         }
         h.push('\n');

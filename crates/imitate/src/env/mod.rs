@@ -73,6 +73,9 @@ pub trait Env: Send {
     }
 }
 
+/// Builds identical fresh environments (one per parallel worker).
+pub type EnvFactory = Box<dyn Fn() -> Result<Box<dyn Env>>>;
+
 /// A per-mode demonstrator: acts from the observation and the mode it shows.
 pub trait Expert: Send {
     /// Writes the expert's action for `obs` in `mode` into `action`.

@@ -88,7 +88,7 @@ pub fn softmax_cross_entropy(
 
 /// Mean entropy (nats) of the row-wise softmax of `logits: [rows, k]`.
 pub fn softmax_entropy(logits: &[f32], k: usize, scale: f32, grad: &mut [f32]) -> f32 {
-    assert!(logits.len() % k == 0 && grad.len() == logits.len());
+    assert!(logits.len().is_multiple_of(k) && grad.len() == logits.len());
     let rows = logits.len() / k;
     let n = rows.max(1) as f32;
     let mut lp = vec![0.0; k];

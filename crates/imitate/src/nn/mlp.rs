@@ -152,7 +152,7 @@ fn orthogonal(w: &mut [f32], rows: usize, cols: usize, gain: f32, rng: &mut Rng)
 impl Mlp {
     /// Builds the network and initialises it from `rng`.
     pub fn new(config: MlpConfig, rng: &mut Rng) -> Result<Self> {
-        if config.sizes.len() < 2 || config.sizes.iter().any(|&s| s == 0) {
+        if config.sizes.len() < 2 || config.sizes.contains(&0) {
             return Err(Error::config(
                 "mlp.sizes",
                 format!(

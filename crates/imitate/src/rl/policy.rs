@@ -104,6 +104,7 @@ impl GaussianPolicy {
 
     /// Samples for `input: [b, in]`: writes `u [b, a]`, `action [b, a]` and
     /// `logp [b]`. With `deterministic` the mean is used (and `logp` is that of the mean).
+    #[allow(clippy::too_many_arguments)]
     pub fn act(
         &mut self,
         input: &[f32],

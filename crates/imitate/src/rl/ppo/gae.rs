@@ -21,7 +21,10 @@ pub fn gae(
     returns: &mut [f32],
 ) {
     let rows = rewards.len();
-    assert!(n_envs > 0 && rows % n_envs == 0, "gae: rows must be T·N");
+    assert!(
+        n_envs > 0 && rows.is_multiple_of(n_envs),
+        "gae: rows must be T·N"
+    );
     for s in [values, next_values, advantages as &[f32], returns as &[f32]] {
         assert_eq!(s.len(), rows, "gae: every slice must have T·N rows");
     }
