@@ -10,7 +10,7 @@ cargo build --release -q
 bin=target/release/imitate
 mkdir -p runs
 [ -f runs/demos-2d.npz ] || $bin demos --env trajectory2d --out runs/demos-2d.npz
-algos=(gail infogail ess-infogail-no-gs ess-infogail-no-rim ess-infogail)
+algos=(gail infogail intention-gan cgail acgail ess-infogail-no-gs ess-infogail-no-rim ess-infogail)
 jobs=()
 for s in "${seeds[@]}"; do for a in "${algos[@]}"; do jobs+=("$a $s"); done; done
 printf '%s\n' "${jobs[@]}" | xargs -P 2 -L 1 bash -c \

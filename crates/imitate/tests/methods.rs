@@ -214,3 +214,72 @@ fn every_method_config_survives_a_toml_round_trip() {
         assert_eq!(back, cfg, "{name}");
     }
 }
+
+#[test]
+fn fully_labeled_methods_separate_modes() {
+    let d = demos();
+    let mut clf = classifier(&d);
+    let mean = |algo: &str, clf: &mut BehaviourClassifier| {
+        (0..2).map(|s| final_nmi(algo, s, &d, clf)).sum::<f64>() / 2.0
+    };
+    let (cgail, acgail, gail) = (
+        mean("cgail", &mut clf),
+        mean("acgail", &mut clf),
+        mean("gail", &mut clf),
+    );
+    eprintln!("NMI cgail {cgail}, acgail {acgail}, gail {gail}");
+    assert!(
+        cgail > 0.5 && cgail > gail + 0.2,
+        "CGAIL {cgail} vs GAIL {gail}"
+    );
+    assert!(
+        acgail > 0.5 && acgail > gail + 0.2,
+        "ACGAIL {acgail} vs GAIL {gail}"
+    );
+}
+
+#[test]
+fn intention_gan_learns_a_posterior_over_its_intentions() {
+    // Balanced demonstrations: without labels the intentions can still become
+    // distinguishable (which intention maps to which mode is arbitrary).
+    let mut env = make_env().unwrap();
+    let mut ex = make_expert(env.spec()).unwrap();
+    let cfg = DemoConfig {
+        per_mode: 2000,
+        imbalance_ratio: 1.0,
+        label_fraction: 0.05,
+        ..Default::default()
+    };
+    let d = build_demo_set(env.as_mut(), ex.as_mut(), &cfg, &mut |_, _| {}).unwrap();
+    let (mut first, mut late) = (0.0, 0.0);
+    for seed in 0..2 {
+        let mut cfg = tiny("intention-gan", seed);
+        cfg.total_env_steps = 48_000;
+        let mut acc = Vec::new();
+        let (_, learner) = train(&cfg, &make_env, &d, None, None, &mut |p| {
+            acc.push(p.record.disc.qc_policy_acc)
+        })
+        .unwrap();
+        // The entropy bonus λ_H reaches PPO.
+        assert!((learner.ppo.config.entropy_coef - cfg.ppo.entropy_coef - 1e-3).abs() < 1e-9);
+        first += acc[0] / 2.0;
+        late += acc[acc.len() - 5..].iter().sum::<f32>() / 10.0;
+    }
+    eprintln!("posterior accuracy on policy data: first {first}, late {late}");
+    assert!(
+        late > 0.75 && late > first + 0.1,
+        "first {first}, late {late}"
+    );
+}
+
+#[test]
+fn conditional_discriminator_needs_full_labels() {
+    let d = demos();
+    let mut cfg = tiny("cgail", 0);
+    cfg.method.full_labels = false;
+    let err = train(&cfg, &make_env, &d, None, None, &mut |_| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("full_labels"), "{err}");
+}

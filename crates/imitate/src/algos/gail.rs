@@ -29,6 +29,9 @@ pub fn config() -> MethodConfig {
         rim: RimWeights::OFF,
         rim_ramp_start: 20,
         rim_ramp_len: 50,
+        full_labels: false,
+        conditional_disc: false,
+        policy_entropy_coef: 0.0,
         disc: DiscConfig::default(),
     }
 }

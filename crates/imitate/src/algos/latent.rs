@@ -25,6 +25,9 @@ pub enum SkillPrior {
     Uniform,
     /// Soft Gumbel-softmax sample of a learnable categorical.
     Gumbel,
+    /// One-hot sample of the label frequencies of the (fully labeled)
+    /// demonstrations, fixed at the start of training.
+    Empirical,
 }
 
 /// The latent space of a method and the state of its skill distribution.
@@ -100,7 +103,7 @@ impl LatentSource for LatentSpace {
         } else {
             match self.prior {
                 SkillPrior::None => {}
-                SkillPrior::Uniform => {
+                SkillPrior::Uniform | SkillPrior::Empirical => {
                     let j = categorical(rng, &self.probs());
                     c.fill(0.0);
                     c[j] = 1.0;

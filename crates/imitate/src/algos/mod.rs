@@ -6,10 +6,13 @@
 //! body with `D`, `Q^c` and `Q^ε` heads, a latent space, and a reward built
 //! from the heads — so the ablations are configurations, not copies.
 
+pub mod acgail;
+pub mod cgail;
 pub mod discriminator;
 pub mod ess_infogail;
 pub mod gail;
 pub mod infogail;
+pub mod intention_gan;
 pub mod latent;
 pub mod losses;
 pub mod trainer;
@@ -107,6 +110,14 @@ pub struct MethodConfig {
     pub rim_ramp_start: usize,
     /// Iterations over which they reach full weight.
     pub rim_ramp_len: usize,
+    /// Use the ground-truth mode of every expert row as its label (methods
+    /// trained on fully labeled demonstrations: CGAIL, ACGAIL).
+    pub full_labels: bool,
+    /// Condition the discriminator on the code: its input is `[s, a, one-hot c]`
+    /// (expert rows carry their label, policy rows their code).
+    pub conditional_disc: bool,
+    /// λ_H: entropy bonus of the policy, added to `ppo.entropy_coef`.
+    pub policy_entropy_coef: f32,
     /// Discriminator settings.
     pub disc: DiscConfig,
 }
@@ -120,7 +131,7 @@ impl Default for MethodConfig {
 impl MethodConfig {
     /// Whether the method needs labeled demonstrations.
     pub fn uses_labels(&self) -> bool {
-        self.qc_labeled_coef > 0.0
+        self.qc_labeled_coef > 0.0 || self.full_labels
     }
     /// Whether a `Q^c` head exists.
     pub fn has_qc(&self) -> bool {
@@ -149,6 +160,9 @@ pub const METHODS: &[(&str, &str)] = &[
     ("ess-infogail", "Ess-InfoGAIL: semi-supervised Q^c, learnable Gumbel-softmax p(c), shifting ε, RIM with label prior"),
     ("ess-infogail-no-gs", "Ess-InfoGAIL\\GS ablation: fixed uniform p(c) instead of the learnable Gumbel-softmax"),
     ("ess-infogail-no-rim", "Ess-InfoGAIL\\RIM ablation: no RIM term on the unlabeled data"),
+    ("cgail", "Conditional GAIL: policy and discriminator D(s,a|c) conditioned on the label; fully labeled demos"),
+    ("acgail", "ACGAIL: auxiliary classifier C(c|s,a) on the discriminator body, reward - λ_c CE; fully labeled demos"),
+    ("intention-gan", "Hausman et al.'s multi-modal GAIL: latent intention, reward log D + λ_I log p(i|s,a) + entropy"),
 ];
 
 /// The config of a method by name.
@@ -159,6 +173,9 @@ pub fn method(name: &str) -> Result<MethodConfig> {
         "ess-infogail" => Ok(ess_infogail::config()),
         "ess-infogail-no-gs" => Ok(ess_infogail::config_no_gs()),
         "ess-infogail-no-rim" => Ok(ess_infogail::config_no_rim()),
+        "cgail" => Ok(cgail::config()),
+        "acgail" => Ok(acgail::config()),
+        "intention-gan" => Ok(intention_gan::config()),
         other => Err(Error::config(
             "algo",
             format!(

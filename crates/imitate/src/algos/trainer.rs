@@ -249,14 +249,17 @@ impl Learner {
     ) -> Result<Self> {
         let m = &cfg.method;
         let latent = LatentSpace::new(m.skill_prior, num_modes, m.eps_dim, m.gumbel_tau);
+        let mut ppo_cfg = cfg.ppo.clone();
+        ppo_cfg.entropy_coef += m.policy_entropy_coef;
         let ppo = Ppo::new(
-            cfg.ppo.clone(),
+            ppo_cfg,
             obs_dim + crate::rl::LatentSource::dim(&latent),
             act_dim,
             rng,
         )?;
         let qc = if m.has_qc() { num_modes } else { 0 };
-        let disc = Discriminator::new(obs_dim + act_dim, qc, m.eps_dim, &m.disc.shape, rng)?;
+        let cond = if m.conditional_disc { latent.k } else { 0 };
+        let disc = Discriminator::new(obs_dim + act_dim + cond, qc, m.eps_dim, &m.disc.shape, rng)?;
         Ok(Learner { ppo, disc, latent })
     }
 
@@ -292,13 +295,24 @@ impl Learner {
     }
 }
 
-/// `[n, obs + act]` rows `(s, a)`.
-fn pairs(obs: &[f32], act: &[f32], d: usize, a: usize) -> Vec<f32> {
+/// `[n, obs + act]` rows `(s, a)`, or `[n, obs + act + k]` rows `(s, a, one-hot c)`
+/// when `cond = Some((codes, k))`.
+fn pairs(
+    obs: &[f32],
+    act: &[f32],
+    d: usize,
+    a: usize,
+    cond: Option<(&[usize], usize)>,
+) -> Vec<f32> {
     let n = obs.len() / d;
-    let mut x = Vec::with_capacity(n * (d + a));
+    let k = cond.map_or(0, |c| c.1);
+    let mut x = Vec::with_capacity(n * (d + a + k));
     for i in 0..n {
         x.extend_from_slice(&obs[i * d..(i + 1) * d]);
         x.extend_from_slice(&act[i * a..(i + 1) * a]);
+        if let Some((codes, k)) = cond {
+            x.extend((0..k).map(|j| if codes[i] == j { 1.0 } else { 0.0 }));
+        }
     }
     x
 }
@@ -380,17 +394,54 @@ struct ExpertData {
 }
 
 impl ExpertData {
-    fn new(demos: &DemoSet) -> Self {
-        let (u, l): (Transitions, Transitions) = (
-            demos.data.of_split(Split::Unlabeled),
-            demos.data.of_split(Split::Labeled),
+    /// The unlabeled set for the discriminator and the labeled set for `Q^c`.
+    /// With `full_labels` every expert row whose ground-truth mode is known
+    /// is labeled; with `cond_k > 0` pairs carry their one-hot label.
+    fn new(demos: &DemoSet, full_labels: bool, cond_k: usize) -> Result<Self> {
+        let u = demos.data.of_split(Split::Unlabeled);
+        let l = if full_labels {
+            let idx: Vec<usize> = (0..demos.data.len())
+                .filter(|&i| {
+                    demos.data.split[i] != Split::HeldBack as u8 && demos.data.mode[i] >= 0
+                })
+                .collect();
+            let mut l = demos.data.select(&idx);
+            l.label = l.mode.clone();
+            l
+        } else {
+            demos.data.of_split(Split::Labeled)
+        };
+        let y = |t: &Transitions, truth: bool| -> Option<Vec<usize>> {
+            let v = if truth { &t.mode } else { &t.label };
+            v.iter().map(|&m| usize::try_from(m).ok()).collect()
+        };
+        let unl_codes = if cond_k > 0 {
+            Some(y(&u, true).ok_or_else(|| {
+                Error::config("demos", "a conditional discriminator needs the mode of every unlabeled row (`mode` key)")
+            })?)
+        } else {
+            None
+        };
+        let lab_y =
+            y(&l, false).ok_or_else(|| Error::config("demos", "labeled rows must have labels"))?;
+        let (uc, lc) = (
+            unl_codes.as_deref().map(|c| (c, cond_k)),
+            Some((lab_y.as_slice(), cond_k)).filter(|_| cond_k > 0),
         );
-        ExpertData {
-            unl: pairs(&u.obs, &u.actions, u.obs_dim, u.act_dim),
+        Ok(ExpertData {
+            unl: pairs(&u.obs, &u.actions, u.obs_dim, u.act_dim, uc),
             n_unl: u.len(),
-            lab: pairs(&l.obs, &l.actions, l.obs_dim, l.act_dim),
-            lab_y: l.label.iter().map(|&y| y as usize).collect(),
-        }
+            lab: pairs(&l.obs, &l.actions, l.obs_dim, l.act_dim, lc),
+            lab_y,
+        })
+    }
+
+    /// Label frequencies of the expert data (for the empirical skill prior).
+    fn label_freqs(&self, k: usize) -> Vec<f32> {
+        let mut c = vec![0.0f32; k];
+        self.lab_y.iter().for_each(|&y| c[y] += 1.0);
+        let total: f32 = c.iter().sum::<f32>().max(1.0);
+        c.iter().map(|x| x / total).collect()
     }
 }
 
@@ -610,7 +661,18 @@ pub fn train(
     drop(probe);
     demos.check_env(std::path::Path::new("<demonstrations>"), &spec)?;
     let m = &cfg.method;
-    let ex = ExpertData::new(demos);
+    if m.conditional_disc && !m.full_labels {
+        return Err(Error::config(
+            "method.conditional_disc",
+            "needs method.full_labels (every expert row must carry its label)",
+        ));
+    }
+    let cond_k = if m.conditional_disc {
+        spec.num_modes
+    } else {
+        0
+    };
+    let ex = ExpertData::new(demos, m.full_labels, cond_k)?;
     if ex.n_unl == 0 {
         return Err(Error::config(
             "demos",
@@ -621,7 +683,7 @@ pub fn train(
         return Err(Error::config(
             "demos",
             format!(
-                "method `{}` needs labeled demonstrations (split 1), the file has none",
+                "method `{}` needs labeled demonstrations (split 1, or known modes for fully labeled methods), the file has none",
                 cfg.algo
             ),
         ));
@@ -629,6 +691,14 @@ pub fn train(
     let mut rng = seeded(cfg.seed);
     let mut learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
     learner.ppo.threads = cfg.threads.max(1);
+    if m.skill_prior == SkillPrior::Empirical {
+        // p(c) = label frequencies, fixed.
+        learner.latent.theta = ex
+            .label_freqs(learner.latent.k)
+            .iter()
+            .map(|p| p.max(1e-6).ln())
+            .collect();
+    }
     let mut opt = DiscOpt::new(&learner.disc, &m.disc);
     let mut prior_opt = Adam::new(AdamConfig::lr(m.prior_lr), learner.latent.k);
     let envs = (0..cfg.ppo.n_envs)
@@ -668,7 +738,16 @@ pub fn train(
             &mut rng,
         );
         let t1 = Instant::now();
-        let pi_x = pairs(&ro.obs, &ro.actions, spec.obs_dim, spec.act_dim);
+        let codes: Vec<usize> = (0..ro.len())
+            .map(|r| learner.latent.code_of(&ro.latent[r * ld..(r + 1) * ld]))
+            .collect();
+        let pi_x = pairs(
+            &ro.obs,
+            &ro.actions,
+            spec.obs_dim,
+            spec.act_dim,
+            Some((codes.as_slice(), cond_k)).filter(|_| cond_k > 0),
+        );
         let phase = update_discriminator(
             &mut learner.disc,
             &mut opt,
