@@ -283,3 +283,24 @@ fn conditional_discriminator_needs_full_labels() {
         .to_string();
     assert!(err.contains("full_labels"), "{err}");
 }
+
+#[test]
+fn per_mode_behaviour_cloning_follows_its_label_and_unconditional_does_not() {
+    let d = demos();
+    let mut clf = classifier(&d);
+    let run = |algo: &str, clf: &mut BehaviourClassifier| {
+        let mut cfg = tiny(algo, 0);
+        cfg.method.bc.epochs = 100;
+        let (s, _) = train(&cfg, &make_env, &d, Some(clf), None, &mut |_| {}).unwrap();
+        s.eval.unwrap()
+    };
+    let per_mode = run("bc", &mut clf);
+    let uncond = run("bc-unconditional", &mut clf);
+    eprintln!(
+        "bc NMI {} reward {}, unconditional NMI {}",
+        per_mode.nmi, per_mode.task_reward, uncond.nmi
+    );
+    assert!(per_mode.nmi > 0.6, "{per_mode:?}");
+    assert!(uncond.nmi < 0.2, "{uncond:?}");
+    assert!(per_mode.task_reward > uncond.task_reward);
+}

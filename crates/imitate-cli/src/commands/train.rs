@@ -140,16 +140,31 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         ));
         Some(c)
     };
-    let iters = cfg.iterations();
-    ui.info(format!(
-        "training {} on {} for {} env steps ({} iterations of {}) -> {}",
-        cfg.algo,
-        cfg.env,
-        iters * cfg.ppo.batch_size(),
-        iters,
-        cfg.ppo.batch_size(),
-        out.display()
-    ));
+    let bc = cfg.method.trainer == imitate::algos::Trainer::BehaviourCloning;
+    let iters = if bc {
+        cfg.method.bc.epochs
+    } else {
+        cfg.iterations()
+    };
+    if bc {
+        ui.info(format!(
+            "training {} on {} for {} epochs -> {}",
+            cfg.algo,
+            cfg.env,
+            iters,
+            out.display()
+        ));
+    } else {
+        ui.info(format!(
+            "training {} on {} for {} env steps ({} iterations of {}) -> {}",
+            cfg.algo,
+            cfg.env,
+            iters * cfg.ppo.batch_size(),
+            iters,
+            cfg.ppo.batch_size(),
+            out.display()
+        ));
+    }
     let pb = ui.bar(iters as u64, &cfg.algo);
     let (summary, _) = train(
         &cfg,

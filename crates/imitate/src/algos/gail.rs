@@ -33,5 +33,7 @@ pub fn config() -> MethodConfig {
         conditional_disc: false,
         policy_entropy_coef: 0.0,
         disc: DiscConfig::default(),
+        trainer: super::Trainer::Adversarial,
+        bc: Default::default(),
     }
 }

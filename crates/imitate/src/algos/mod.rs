@@ -7,6 +7,7 @@
 //! from the heads — so the ablations are configurations, not copies.
 
 pub mod acgail;
+pub mod bc;
 pub mod cgail;
 pub mod discriminator;
 pub mod ess_infogail;
@@ -74,6 +75,17 @@ impl Default for DiscConfig {
     }
 }
 
+/// Which training procedure a method uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Trainer {
+    /// The shared adversarial loop (`trainer::train`).
+    #[default]
+    Adversarial,
+    /// Supervised behaviour cloning (`bc::train_bc`), no env interaction.
+    BehaviourCloning,
+}
+
 /// Which components a method uses, with their weights.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -120,6 +132,10 @@ pub struct MethodConfig {
     pub policy_entropy_coef: f32,
     /// Discriminator settings.
     pub disc: DiscConfig,
+    /// Training procedure.
+    pub trainer: Trainer,
+    /// Behaviour-cloning settings (used when `trainer` is behaviour cloning).
+    pub bc: bc::BcConfig,
 }
 
 impl Default for MethodConfig {
@@ -163,6 +179,8 @@ pub const METHODS: &[(&str, &str)] = &[
     ("cgail", "Conditional GAIL: policy and discriminator D(s,a|c) conditioned on the label; fully labeled demos"),
     ("acgail", "ACGAIL: auxiliary classifier C(c|s,a) on the discriminator body, reward - λ_c CE; fully labeled demos"),
     ("intention-gan", "Hausman et al.'s multi-modal GAIL: latent intention, reward log D + λ_I log p(i|s,a) + entropy"),
+    ("bc", "Behaviour cloning per mode: supervised on the small labeled set, code = label"),
+    ("bc-unconditional", "Behaviour cloning on all expert rows, no label (the code carries nothing)"),
 ];
 
 /// The config of a method by name.
@@ -176,6 +194,18 @@ pub fn method(name: &str) -> Result<MethodConfig> {
         "cgail" => Ok(cgail::config()),
         "acgail" => Ok(acgail::config()),
         "intention-gan" => Ok(intention_gan::config()),
+        "bc" => Ok(MethodConfig {
+            trainer: Trainer::BehaviourCloning,
+            ..gail::config()
+        }),
+        "bc-unconditional" => Ok(MethodConfig {
+            trainer: Trainer::BehaviourCloning,
+            bc: bc::BcConfig {
+                per_mode: false,
+                ..Default::default()
+            },
+            ..gail::config()
+        }),
         other => Err(Error::config(
             "algo",
             format!(

@@ -654,6 +654,9 @@ pub fn train(
     mut run: Option<&mut RunDir>,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<(TrainSummary, Learner)> {
+    if cfg.method.trainer == super::Trainer::BehaviourCloning {
+        return super::bc::train_bc(cfg, make_env, demos, classifier, run, progress);
+    }
     let start = Instant::now();
     cfg.ppo.validate()?;
     let probe = make_env()?;
