@@ -304,3 +304,23 @@ fn per_mode_behaviour_cloning_follows_its_label_and_unconditional_does_not() {
     assert!(uncond.nmi < 0.2, "{uncond:?}");
     assert!(per_mode.task_reward > uncond.task_reward);
 }
+
+#[test]
+fn elastic_infogail_contrastive_loss_falls_and_its_prior_moves() {
+    let d = demos();
+    let mut cfg = tiny("elastic-infogail", 0);
+    cfg.total_env_steps = 12_000;
+    let mut rec = Vec::new();
+    train(&cfg, &make_env, &d, None, None, &mut |p| {
+        rec.push((p.record.disc.contrastive, p.record.prior_max))
+    })
+    .unwrap();
+    let (first, last) = (rec[0], rec[rec.len() - 1]);
+    eprintln!(
+        "contrastive {} -> {}, p(c) max {} -> {}",
+        first.0, last.0, first.1, last.1
+    );
+    // ln(256) = 5.55 is chance for a batch of 256.
+    assert!(last.0 < first.0 - 0.1 && last.0 < 5.0, "{rec:?}");
+    assert!(last.1 > 0.51, "p(c) did not move: {rec:?}");
+}

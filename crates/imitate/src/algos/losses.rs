@@ -244,3 +244,99 @@ mod tests {
         }
     }
 }
+
+/// InfoNCE between anchors `a: [n, k]` and their positives `p: [n, k]`
+/// (rows are L2-normalised inside; similarity = cosine / `temp`): for each
+/// anchor, its own positive against all other rows' positives as negatives.
+/// Adds `scale · ∂loss/∂a` to `ga` and `scale · ∂loss/∂p` to `gp`.
+pub fn info_nce(
+    a: &[f32],
+    p: &[f32],
+    k: usize,
+    temp: f32,
+    scale: f32,
+    ga: &mut [f32],
+    gp: &mut [f32],
+) -> f32 {
+    let n = a.len() / k;
+    assert!(p.len() == a.len() && ga.len() == a.len() && gp.len() == a.len() && n > 0);
+    let unit = |x: &[f32]| -> (Vec<f32>, Vec<f32>) {
+        let mut u = vec![0.0; x.len()];
+        let mut norms = vec![0.0; n];
+        for i in 0..n {
+            let r = &x[i * k..(i + 1) * k];
+            let nr = r.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-8);
+            norms[i] = nr;
+            u[i * k..(i + 1) * k]
+                .iter_mut()
+                .zip(r)
+                .for_each(|(o, v)| *o = v / nr);
+        }
+        (u, norms)
+    };
+    let (ua, na) = unit(a);
+    let (up, np) = unit(p);
+    // s[i][j] = <ua_i, up_j> / temp; loss_i = -s_ii + logsumexp_j s_ij
+    let mut dua = vec![0.0f32; a.len()];
+    let mut dup = vec![0.0f32; a.len()];
+    let mut total = 0.0f64;
+    let mut s = vec![0.0f32; n];
+    for i in 0..n {
+        for j in 0..n {
+            s[j] = (0..k).map(|m| ua[i * k + m] * up[j * k + m]).sum::<f32>() / temp;
+        }
+        let mx = s.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+        let z: f32 = s.iter().map(|v| (v - mx).exp()).sum();
+        total += (mx + z.ln() - s[i]) as f64;
+        for j in 0..n {
+            let w = ((s[j] - mx).exp() / z - if i == j { 1.0 } else { 0.0 }) / (temp * n as f32);
+            for m in 0..k {
+                dua[i * k + m] += w * up[j * k + m];
+                dup[j * k + m] += w * ua[i * k + m];
+            }
+        }
+    }
+    // Through the normalisation: ∂u/∂x = (I - u uᵀ) / |x|
+    let back = |u: &[f32], norms: &[f32], du: &[f32], g: &mut [f32]| {
+        for i in 0..n {
+            let r = i * k..(i + 1) * k;
+            let dot: f32 = u[r.clone()]
+                .iter()
+                .zip(&du[r.clone()])
+                .map(|(x, y)| x * y)
+                .sum();
+            for m in r {
+                g[m] += scale * (du[m] - dot * u[m]) / norms[i];
+            }
+        }
+    };
+    back(&ua, &na, &dua, ga);
+    back(&up, &np, &dup, gp);
+    (total / n as f64) as f32
+}
+
+#[cfg(test)]
+mod info_nce_tests {
+    use super::*;
+    use crate::nn::loss::tests::check;
+
+    #[test]
+    fn info_nce_gradient_and_extremes() {
+        let p = [0.3, -0.1, 0.8, 0.2, -0.5, 0.4, 0.1, 0.9, -0.3];
+        check(&[0.2, 0.1, -0.4, 0.5, 0.3, 0.0, -0.2, 0.6, 0.1], &|a, g| {
+            let mut gp = vec![0.0; 9];
+            info_nce(a, &p, 3, 0.5, 1.0, g, &mut gp)
+        });
+        let a = [0.2, 0.1, -0.4, 0.5, 0.3, 0.0, -0.2, 0.6, 0.1];
+        check(&p, &|pp, g| {
+            let mut ga = vec![0.0; 9];
+            info_nce(&a, pp, 3, 0.5, 1.0, &mut ga, g)
+        });
+        // Matching, well-separated pairs give a loss near 0; swapped pairs a large one.
+        let e = [1.0, 0.0, 0.0, 1.0];
+        let mut g = [0.0; 4];
+        let mut g2 = [0.0; 4];
+        assert!(info_nce(&e, &e, 2, 0.05, 1.0, &mut g, &mut g2) < 1e-6);
+        assert!(info_nce(&e, &[0.0, 1.0, 1.0, 0.0], 2, 0.05, 1.0, &mut g, &mut g2) > 10.0);
+    }
+}

@@ -10,6 +10,7 @@ pub mod acgail;
 pub mod bc;
 pub mod cgail;
 pub mod discriminator;
+pub mod elastic_infogail;
 pub mod ess_infogail;
 pub mod gail;
 pub mod infogail;
@@ -130,6 +131,13 @@ pub struct MethodConfig {
     pub conditional_disc: bool,
     /// λ_H: entropy bonus of the policy, added to `ppo.entropy_coef`.
     pub policy_entropy_coef: f32,
+    /// Weight of the contrastive (InfoNCE) loss of `Q^c` on unlabeled expert
+    /// pairs against their Gaussian-noise copies (0: off).
+    pub contrastive_coef: f32,
+    /// Standard deviation of the noise that makes the copies.
+    pub contrastive_sigma: f32,
+    /// Temperature of the InfoNCE similarities.
+    pub contrastive_temp: f32,
     /// Discriminator settings.
     pub disc: DiscConfig,
     /// Training procedure.
@@ -155,7 +163,8 @@ impl MethodConfig {
             && (self.qc_policy_coef > 0.0
                 || self.qc_labeled_coef > 0.0
                 || self.rim.is_on()
-                || self.info_reward_coef > 0.0)
+                || self.info_reward_coef > 0.0
+                || self.contrastive_coef > 0.0)
     }
     /// RIM weight multiplier at iteration `it` (linear ramp).
     pub fn rim_ramp(&self, it: usize) -> f32 {
@@ -179,6 +188,7 @@ pub const METHODS: &[(&str, &str)] = &[
     ("cgail", "Conditional GAIL: policy and discriminator D(s,a|c) conditioned on the label; fully labeled demos"),
     ("acgail", "ACGAIL: auxiliary classifier C(c|s,a) on the discriminator body, reward - λ_c CE; fully labeled demos"),
     ("intention-gan", "Hausman et al.'s multi-modal GAIL: latent intention, reward log D + λ_I log p(i|s,a) + entropy"),
+    ("elastic-infogail", "Elastic-InfoGAIL: learnable Gumbel-softmax p(c) plus a contrastive loss with Gaussian-noise copies; no labels"),
     ("bc", "Behaviour cloning per mode: supervised on the small labeled set, code = label"),
     ("bc-unconditional", "Behaviour cloning on all expert rows, no label (the code carries nothing)"),
 ];
@@ -194,6 +204,7 @@ pub fn method(name: &str) -> Result<MethodConfig> {
         "cgail" => Ok(cgail::config()),
         "acgail" => Ok(acgail::config()),
         "intention-gan" => Ok(intention_gan::config()),
+        "elastic-infogail" => Ok(elastic_infogail::config()),
         "bc" => Ok(MethodConfig {
             trainer: Trainer::BehaviourCloning,
             ..gail::config()

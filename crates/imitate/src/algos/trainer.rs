@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use super::discriminator::{DiscGrads, Discriminator, SplitPass};
 use super::latent::{LatentSpace, SkillPrior};
-use super::losses::{gumbel_softmax_backward, rim_loss};
+use super::losses::{gumbel_softmax_backward, info_nce, rim_loss};
 use super::MethodConfig;
 use crate::data::{DemoSet, Split, Transitions};
 use crate::env::{Env, VecEnv};
@@ -123,6 +123,8 @@ pub struct DiscStats {
     pub rim_cond_entropy: f32,
     /// Gradient-penalty estimate.
     pub grad_penalty: f32,
+    /// InfoNCE loss of `Q^c` between expert pairs and their noisy copies.
+    pub contrastive: f32,
 }
 
 /// Output of the discriminator phase.
@@ -176,6 +178,7 @@ impl IterRecord {
             ("disc/eps_l1", self.disc.eps_l1 as f64),
             ("disc/rim_cond_entropy", self.disc.rim_cond_entropy as f64),
             ("disc/grad_penalty", self.disc.grad_penalty as f64),
+            ("disc/contrastive", self.disc.contrastive as f64),
             ("ppo/policy_loss", self.ppo.policy_loss as f64),
             ("ppo/value_loss", self.ppo.value_loss as f64),
             ("ppo/entropy", self.ppo.entropy as f64),
@@ -472,8 +475,12 @@ fn update_discriminator(
     let mut pbar = vec![0.0f32; if disc.qc.is_some() { k } else { 0 }];
     let mut probs = vec![0.0f32; b * k];
     let mut grads = disc.zero_grads();
-    let (mut pass, mut pass2) = (SplitPass::default(), SplitPass::default());
-    let (mut x, mut xp) = (Vec::new(), Vec::new());
+    let (mut pass, mut pass2, mut pass3) = (
+        SplitPass::default(),
+        SplitPass::default(),
+        SplitPass::default(),
+    );
+    let (mut x, mut xp, mut xa) = (Vec::new(), Vec::new(), Vec::new());
     let (mut idx_pi, mut idx_u, mut idx_l) = (Vec::new(), Vec::new(), Vec::new());
     let zeros = vec![0.0f32; b];
     let ones = vec![1.0f32; b];
@@ -556,7 +563,35 @@ fn update_discriminator(
             g
         });
 
+        // Contrastive term (Elastic-InfoGAIL): Q^c of an expert pair should match
+        // Q^c of its noisy copy, and differ from the other pairs' copies.
+        let mut dqc = dqc;
+        let mut dq_aug = None;
+        if let (true, Some(g)) = (m.contrastive_coef > 0.0, dqc.as_mut()) {
+            xa.clear();
+            xa.extend(
+                x[b * w..2 * b * w]
+                    .iter()
+                    .map(|v| v + m.contrastive_sigma * normal(rng)),
+            );
+            pass3.forward(disc, &xa, b, threads);
+            let mut g3 = vec![0.0; b * k];
+            stats.contrastive += info_nce(
+                &pass.qc[b * k..2 * b * k],
+                &pass3.qc,
+                k,
+                m.contrastive_temp,
+                m.contrastive_coef,
+                &mut g[b * k..2 * b * k],
+                &mut g3,
+            );
+            dq_aug = Some(g3);
+        }
+
         grads.zero();
+        if let Some(g3) = &dq_aug {
+            pass3.backward(disc, None, Some(g3), None, &mut grads);
+        }
         // Gradient penalty on the expert rows, by finite differences along random δ.
         if c.gp_coef > 0.0 {
             xp.clear();
@@ -600,6 +635,7 @@ fn update_discriminator(
         &mut stats.eps_l1,
         &mut stats.rim_cond_entropy,
         &mut stats.grad_penalty,
+        &mut stats.contrastive,
     ] {
         *v /= u;
     }
