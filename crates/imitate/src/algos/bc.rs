@@ -172,20 +172,11 @@ pub fn train_bc(
         });
         if last {
             let mut summary = TrainSummary {
-                algo: cfg.algo.clone(),
-                env: spec.id.clone(),
                 iterations: bc.epochs,
                 wall_s: start.elapsed().as_secs_f64(),
-                classifier_accuracy: classifier.as_ref().map_or(f32::NAN, |c| c.heldout_accuracy),
-                expert_nmi: classifier
-                    .as_ref()
-                    .map_or(f64::NAN, |c| crate::metrics::nmi(&c.heldout_confusion)),
-                expert_ent: classifier
-                    .as_ref()
-                    .map_or(f64::NAN, |c| crate::metrics::ent(&c.heldout_confusion)),
                 prior: learner.latent.probs(),
                 eval: rec.eval.clone(),
-                ..Default::default()
+                ..TrainSummary::start(cfg, &spec.id, classifier.as_deref())
             };
             summary.ppo_s = summary.wall_s;
             if let Some(rd) = run.as_deref_mut() {

@@ -231,6 +231,20 @@ pub struct TrainSummary {
     pub eval: Option<EvalResult>,
 }
 
+impl TrainSummary {
+    /// The summary's fixed part: who trained on what, and the classifier's own scores.
+    pub fn start(cfg: &TrainConfig, env: &str, classifier: Option<&BehaviourClassifier>) -> Self {
+        TrainSummary {
+            algo: cfg.algo.clone(),
+            env: env.to_string(),
+            classifier_accuracy: classifier.map_or(f32::NAN, |c| c.heldout_accuracy),
+            expert_nmi: classifier.map_or(f64::NAN, |c| crate::metrics::nmi(&c.heldout_confusion)),
+            expert_ent: classifier.map_or(f64::NAN, |c| crate::metrics::ent(&c.heldout_confusion)),
+            ..Default::default()
+        }
+    }
+}
+
 /// Networks of a trained method.
 pub struct Learner {
     /// Policy and value.
@@ -754,18 +768,7 @@ pub fn train(
         ld,
     );
     let iterations = cfg.iterations();
-    let mut summary = TrainSummary {
-        algo: cfg.algo.clone(),
-        env: spec.id.clone(),
-        classifier_accuracy: classifier.as_ref().map_or(f32::NAN, |c| c.heldout_accuracy),
-        expert_nmi: classifier
-            .as_ref()
-            .map_or(f64::NAN, |c| crate::metrics::nmi(&c.heldout_confusion)),
-        expert_ent: classifier
-            .as_ref()
-            .map_or(f64::NAN, |c| crate::metrics::ent(&c.heldout_confusion)),
-        ..Default::default()
-    };
+    let mut summary = TrainSummary::start(cfg, &spec.id, classifier.as_deref());
     let mut last_eval = None;
     for it in 0..iterations {
         let t0 = Instant::now();
