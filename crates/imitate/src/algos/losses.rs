@@ -276,26 +276,25 @@ pub fn info_nce(
     };
     let (ua, na) = unit(a);
     let (up, np) = unit(p);
-    // s[i][j] = <ua_i, up_j> / temp; loss_i = -s_ii + logsumexp_j s_ij
-    let mut dua = vec![0.0f32; a.len()];
-    let mut dup = vec![0.0f32; a.len()];
+    // S[i][j] = <ua_i, up_j> / temp  [n, n]; loss_i = -S_ii + logsumexp_j S_ij
+    let mut sm = vec![0.0f32; n * n];
+    crate::nn::linalg::matmul_nt(&mut sm, &ua, &up, n, k, n, false);
     let mut total = 0.0f64;
-    let mut s = vec![0.0f32; n];
-    for i in 0..n {
-        for j in 0..n {
-            s[j] = (0..k).map(|m| ua[i * k + m] * up[j * k + m]).sum::<f32>() / temp;
-        }
-        let mx = s.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
-        let z: f32 = s.iter().map(|v| (v - mx).exp()).sum();
-        total += (mx + z.ln() - s[i]) as f64;
-        for j in 0..n {
-            let w = ((s[j] - mx).exp() / z - if i == j { 1.0 } else { 0.0 }) / (temp * n as f32);
-            for m in 0..k {
-                dua[i * k + m] += w * up[j * k + m];
-                dup[j * k + m] += w * ua[i * k + m];
-            }
+    for (i, row) in sm.chunks_exact_mut(n).enumerate() {
+        row.iter_mut().for_each(|v| *v /= temp);
+        let mx = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+        let z: f32 = row.iter().map(|v| (v - mx).exp()).sum();
+        total += (mx + z.ln() - row[i]) as f64;
+        // W = (softmax(S) - I) / (temp · n), the gradient w.r.t. <ua_i, up_j>
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = ((*v - mx).exp() / z - if i == j { 1.0 } else { 0.0 }) / (temp * n as f32);
         }
     }
+    // dua = W · up [n, k]; dup = Wᵀ · ua [n, k]
+    let mut dua = vec![0.0f32; a.len()];
+    let mut dup = vec![0.0f32; a.len()];
+    crate::nn::linalg::matmul(&mut dua, &sm, &up, n, n, k, false);
+    crate::nn::linalg::matmul_tn(&mut dup, &sm, &ua, n, n, k, false);
     // Through the normalisation: ∂u/∂x = (I - u uᵀ) / |x|
     let back = |u: &[f32], norms: &[f32], du: &[f32], g: &mut [f32]| {
         for i in 0..n {
