@@ -351,6 +351,12 @@ fn sample_rows(
     }
 }
 
+/// `out = src + N(0, sigma²)` element-wise.
+fn noisy_copy(src: &[f32], sigma: f32, rng: &mut Rng, out: &mut Vec<f32>) {
+    out.clear();
+    out.extend(src.iter().map(|v| v + sigma * normal(rng)));
+}
+
 /// Optimisers of the discriminator parts.
 struct DiscOpt {
     body: Adam,
@@ -582,12 +588,7 @@ fn update_discriminator(
         let mut dqc = dqc;
         let mut dq_aug = None;
         if let (true, Some(g)) = (m.contrastive_coef > 0.0, dqc.as_mut()) {
-            xa.clear();
-            xa.extend(
-                x[b * w..2 * b * w]
-                    .iter()
-                    .map(|v| v + m.contrastive_sigma * normal(rng)),
-            );
+            noisy_copy(&x[b * w..2 * b * w], m.contrastive_sigma, rng, &mut xa);
             pass3.forward(disc, &xa, b, threads);
             let mut g3 = vec![0.0; b * k];
             stats.contrastive += info_nce(
@@ -608,12 +609,7 @@ fn update_discriminator(
         }
         // Gradient penalty on the expert rows, by finite differences along random δ.
         if c.gp_coef > 0.0 {
-            xp.clear();
-            xp.extend(
-                x[b * w..2 * b * w]
-                    .iter()
-                    .map(|v| v + c.gp_sigma * normal(rng)),
-            );
+            noisy_copy(&x[b * w..2 * b * w], c.gp_sigma, rng, &mut xp);
             pass2.forward(disc, &xp, b, threads);
             let s2 = c.gp_sigma * c.gp_sigma;
             let mut dd2 = vec![0.0; b];
