@@ -7,6 +7,7 @@ use anyhow::{anyhow, Result};
 use imitate::env::Env;
 use imitate::experiment::read_metrics;
 use imitate::metrics::{evaluate, EvalConfig, EvalRollouts};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::ui::Ui;
@@ -152,11 +153,20 @@ fn draw_paths(
             });
         }
     }
+    draw_legend(&mut chart, 15)?;
+    Ok(())
+}
+
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The legend box both figures use.
+fn draw_legend<'a>(chart: &mut Chart<'a, 'a>, font_size: u32) -> Result<()> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .label_font(("sans-serif", 15))
+        .label_font(("sans-serif", font_size))
         .draw()
         .map_err(err)?;
     Ok(())
@@ -241,13 +251,7 @@ fn curves(rd: &Path, out: &Path) -> Result<()> {
                     .map_err(err)?;
             }
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, 14)?;
     }
     root.present().map_err(err)?;
     Ok(())
