@@ -38,6 +38,10 @@ pub enum Error {
         expected: String,
         found: String,
     },
+    /// An environment could not be built or stepped (e.g. a MuJoCo model
+    /// failed to compile).
+    #[error("environment `{env}`: {why}")]
+    Env { env: String, why: String },
     /// Refusing to destroy something the user wrote.
     #[error("{} already exists; pass --force to overwrite it", .0.display())]
     Exists(PathBuf),
