@@ -11,7 +11,7 @@ cargo build --release -q
 bin=target/release/imitate
 mkdir -p runs
 [ -f runs/demos-2d.npz ] || $bin demos --env trajectory2d --out runs/demos-2d.npz
-algos=(bc bc-unconditional gail infogail intention-gan elastic-infogail cgail acgail ess-infogail-no-gs ess-infogail-no-rim ess-infogail)
+algos=(bc bc-unconditional gail infogail intention-gan elastic-infogail cgail acgail triple-gail ess-infogail-no-gs ess-infogail-no-rim ess-infogail)
 jobs=()
 for s in "${seeds[@]}"; do for a in "${algos[@]}"; do
   [ -f "runs/cmp-2d-$a-s$s/summary.json" ] || jobs+=("$a $s")

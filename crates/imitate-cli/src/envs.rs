@@ -1,8 +1,29 @@
-//! The environment registry of the binary: the core crate's tasks (and, once
-//! the MuJoCo crate provides them, its tasks).
+//! The environment registry of the binary: the core crate's tasks and, with
+//! the default `mujoco` feature, the MuJoCo crate's.
 
-use anyhow::Result;
-use imitate::env::{self, EnvSpec, Expert};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use imitate::env::{self, Env, EnvSpec, Expert};
+use imitate::rl::expert::PolicyExpert;
+
+/// Standard deviation of the noise the stored experts act with (the authors':
+/// `tanh(mean) + N(0, 0.1²)`).
+pub const EXPERT_NOISE: f32 = 0.1;
+
+fn make(name: &str, params: Option<&serde_json::Value>) -> imitate::Result<Box<dyn Env>> {
+    #[cfg(feature = "mujoco")]
+    if imitate_mujoco::MUJOCO_ENVS.contains(&name) {
+        return imitate_mujoco::make_boxed(name, params);
+    }
+    match env::make(name, params) {
+        Err(imitate::Error::UnknownEnv { name, .. }) => Err(imitate::Error::UnknownEnv {
+            name,
+            known: names().join(", "),
+        }),
+        r => r,
+    }
+}
 
 /// A factory of identical envs for `name` with `params` (JSON table, may be empty).
 pub fn factory(
@@ -15,17 +36,58 @@ pub fn factory(
         Some(serde_json::Value::Object(params.clone()))
     };
     // Build one now so that a bad name or parameter fails here, with its message.
-    env::make(name, p.as_ref())?;
+    make(name, p.as_ref())?;
     let name = name.to_string();
-    Ok(Box::new(move || env::make(&name, p.as_ref())))
+    Ok(Box::new(move || make(&name, p.as_ref())))
 }
 
-/// The scripted expert of an env, if it has one.
-pub fn expert(spec: &EnvSpec) -> Result<Box<dyn Expert>> {
-    Ok(env::make_expert(spec)?)
+/// Where `imitate expert` puts an env's experts by default.
+pub fn default_expert_dir(env: &str) -> PathBuf {
+    PathBuf::from(format!("experts/{env}"))
+}
+
+/// The demonstrator of an env: its scripted expert, or else the trained
+/// per-mode experts stored in `dir` (default `experts/ENV`).
+pub fn expert(spec: &EnvSpec, dir: Option<&Path>) -> Result<Box<dyn Expert>> {
+    if let Ok(e) = env::make_expert(spec) {
+        return Ok(e);
+    }
+    let dir = dir
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| default_expert_dir(&spec.id));
+    let e = PolicyExpert::load(&dir, spec, EXPERT_NOISE).with_context(|| {
+        format!(
+            "env `{}` has no scripted expert and its trained experts could not be loaded from {} \
+             (train them with `imitate expert --env {} --mode K` for every mode)",
+            spec.id,
+            dir.display(),
+            spec.id
+        )
+    })?;
+    Ok(Box::new(e))
 }
 
 /// Every env name.
 pub fn names() -> Vec<&'static str> {
-    env::CORE_ENVS.to_vec()
+    #[allow(unused_mut)]
+    let mut v = env::CORE_ENVS.to_vec();
+    #[cfg(feature = "mujoco")]
+    v.extend_from_slice(imitate_mujoco::MUJOCO_ENVS);
+    v
+}
+
+/// The paper's demonstration sizes: (expert steps per mode before the
+/// imbalance, labeled fraction). Reacher and the 2D task follow the authors'
+/// code (100,000 / 20,000 steps per mode); the label fractions are the
+/// paper's defaults (section 4.2); the other sizes are ours (the code has
+/// none): 50 episodes per mode of Walker2d, 20 of Humanoid (348-wide
+/// observations), 500 of Pusher.
+pub fn demo_defaults(env: &str) -> (usize, f64) {
+    match env {
+        "reacher6" => (100_000, 0.005),
+        "pusher6" => (50_000, 0.01),
+        "walker2d" => (50_000, 0.01),
+        "humanoid" => (20_000, 0.02),
+        _ => (20_000, 0.01),
+    }
 }

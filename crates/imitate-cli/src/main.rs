@@ -41,6 +41,8 @@ pub enum Command {
     Plot(commands::plot::Args),
     /// Train PPO on one mode's true task reward (a check of the RL side alone).
     TaskPpo(commands::task_ppo::Args),
+    /// Train the expert of one mode of an env (PPO on the mode's reward).
+    Expert(commands::expert::Args),
     /// Summarise run directories into one markdown table (mean ± std over seeds).
     Report(commands::report::Args),
     /// List environments and methods.
@@ -55,6 +57,7 @@ fn main() {
         Command::Train(a) => commands::train::run(a, &ui),
         Command::Eval(a) => commands::eval::run(a, &ui),
         Command::TaskPpo(a) => commands::task_ppo::run(a, &ui),
+        Command::Expert(a) => commands::expert::run(a, &ui),
         Command::Plot(a) => commands::plot::run(a, &ui),
         Command::Report(a) => commands::report::run(a, &ui),
         Command::List => commands::list(),

@@ -9,4 +9,15 @@
 //! - [`sim`]: one model shared by all envs and threads, one `MjData` per env.
 
 pub mod gym;
+pub mod multigoal;
 pub mod sim;
+
+pub use multigoal::{make, MultiGoalEnv, MUJOCO_ENVS};
+
+/// Builds a MuJoCo env as a boxed [`imitate::env::Env`].
+pub fn make_boxed(
+    name: &str,
+    params: Option<&serde_json::Value>,
+) -> imitate::Result<Box<dyn imitate::env::Env>> {
+    Ok(Box::new(make(name, params)?))
+}

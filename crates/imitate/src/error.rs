@@ -63,7 +63,8 @@ impl Error {
             msg: msg.into(),
         }
     }
-    pub(crate) fn config(field: &str, reason: impl Into<String>) -> Self {
+    /// A config error for `field`.
+    pub fn config(field: &str, reason: impl Into<String>) -> Self {
         Error::Config {
             field: field.to_string(),
             reason: reason.into(),

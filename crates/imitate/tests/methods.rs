@@ -324,3 +324,52 @@ fn elastic_infogail_contrastive_loss_falls_and_its_prior_moves() {
     assert!(last.0 < first.0 - 0.1 && last.0 < 5.0, "{rec:?}");
     assert!(last.1 > 0.51, "p(c) did not move: {rec:?}");
 }
+
+#[test]
+fn triple_gail_selector_labels_the_unlabeled_demos_and_codes_separate_modes() {
+    let d = demos();
+    let mut clf = classifier(&d);
+    let (mut nmi, mut sel_acc) = (0.0, 0.0);
+    for seed in 0..2 {
+        let (s, mut learner) = train(
+            &tiny("triple-gail", seed),
+            &make_env,
+            &d,
+            Some(&mut clf),
+            None,
+            &mut |_| {},
+        )
+        .unwrap();
+        nmi += s.eval.unwrap().nmi / 2.0;
+        // The selector's labels of the unlabeled split against the true modes
+        // (which training never saw).
+        let u = d.data.of_split(imitate::data::Split::Unlabeled);
+        let x: Vec<f32> = (0..u.len())
+            .flat_map(|i| {
+                let (o, a) = (u.obs_dim, u.act_dim);
+                u.obs[i * o..(i + 1) * o]
+                    .iter()
+                    .chain(&u.actions[i * a..(i + 1) * a])
+                    .copied()
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let z = learner.selector.as_mut().unwrap().logits(&x, u.len());
+        let hits = z
+            .chunks_exact(2)
+            .zip(&u.mode)
+            .filter(|(r, &m)| (r[1] > r[0]) as i64 == m)
+            .count();
+        sel_acc += hits as f64 / u.len() as f64 / 2.0;
+    }
+    let gail = (0..2)
+        .map(|s| final_nmi("gail", s, &d, &mut clf))
+        .sum::<f64>()
+        / 2.0;
+    eprintln!("triple-gail NMI {nmi}, selector accuracy on unlabeled {sel_acc}, gail NMI {gail}");
+    assert!(sel_acc > 0.8, "selector accuracy {sel_acc}");
+    assert!(
+        nmi > 0.5 && nmi > gail + 0.2,
+        "Triple-GAIL {nmi} vs GAIL {gail}"
+    );
+}

@@ -11,15 +11,21 @@ use crate::ui::Ui;
 pub struct Args {
     #[command(flatten)]
     pub env: super::EnvArgs,
-    /// Expert steps per mode before the imbalance is applied.
-    #[arg(long, default_value_t = 20_000)]
-    pub per_mode: usize,
+    /// Expert steps per mode before the imbalance is applied (default: the
+    /// env's, e.g. 20,000 for trajectory2d, 100,000 for reacher6).
+    #[arg(long)]
+    pub per_mode: Option<usize>,
     /// Largest-to-smallest mode ratio of the unlabeled set.
     #[arg(long, default_value_t = 20.0)]
     pub imbalance: f64,
-    /// Labeled steps per mode, as a fraction of --per-mode.
-    #[arg(long, default_value_t = 0.01)]
-    pub label_fraction: f64,
+    /// Labeled steps per mode, as a fraction of --per-mode (default: the
+    /// paper's for the env: 1%; Reacher 0.5%; Humanoid 2%).
+    #[arg(long)]
+    pub label_fraction: Option<f64>,
+    /// Folder of the trained experts of an env without a scripted expert
+    /// (default: experts/ENV, where `imitate expert` writes them).
+    #[arg(long)]
+    pub experts: Option<PathBuf>,
     /// Seed of the expert rollouts.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -45,11 +51,12 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let params = super::env_params(&a.env.env_param)?;
     let make = crate::envs::factory(&a.env.env, &params)?;
     let mut env = make()?;
-    let mut expert = crate::envs::expert(env.spec())?;
+    let mut expert = crate::envs::expert(env.spec(), a.experts.as_deref())?;
+    let (per_mode, label_fraction) = crate::envs::demo_defaults(&a.env.env);
     let cfg = DemoConfig {
-        per_mode: a.per_mode,
+        per_mode: a.per_mode.unwrap_or(per_mode),
         imbalance_ratio: a.imbalance,
-        label_fraction: a.label_fraction,
+        label_fraction: a.label_fraction.unwrap_or(label_fraction),
         seed: a.seed,
     };
     let k = env.spec().num_modes;

@@ -2,6 +2,7 @@
 
 pub mod demos;
 pub mod eval;
+pub mod expert;
 pub mod plot;
 pub mod report;
 pub mod task_ppo;

@@ -77,7 +77,7 @@ fn expert_paths(
     episodes: usize,
 ) -> Result<Option<Paths>> {
     let mut env = make()?;
-    let Ok(mut ex) = crate::envs::expert(env.spec()) else {
+    let Ok(mut ex) = crate::envs::expert(env.spec(), None) else {
         return Ok(None);
     };
     let spec = env.spec().clone();

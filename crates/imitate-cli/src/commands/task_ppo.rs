@@ -35,6 +35,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         cfg,
         a.iterations,
         a.seed,
+        1.0,
         &mut |p| {
             pb.set_position(p.iteration as u64 + 1);
             pb.set_message(format!("eval reward/step {:.4}", p.mean_eval_reward));

@@ -108,8 +108,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         Some(d) => d,
         None => {
             let mut env = make()?;
-            let mut ex = crate::envs::expert(&spec)
-                .context("no --demos given and this env has no scripted expert")?;
+            let mut ex = crate::envs::expert(&spec, None).context("no --demos given")?;
             let set = build_demo_set(
                 env.as_mut(),
                 ex.as_mut(),

@@ -35,6 +35,7 @@ pub fn config() -> MethodConfig {
         contrastive_coef: 0.0,
         contrastive_sigma: 0.05,
         contrastive_temp: 0.5,
+        selector: Default::default(),
         disc: DiscConfig::default(),
         trainer: super::Trainer::Adversarial,
         bc: Default::default(),

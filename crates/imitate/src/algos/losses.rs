@@ -339,3 +339,53 @@ mod info_nce_tests {
         assert!(info_nce(&e, &[0.0, 1.0, 1.0, 0.0], 2, 0.05, 1.0, &mut g, &mut g2) > 10.0);
     }
 }
+
+/// Triple-GAIL's adversarial loss of the selector `C(c|s,a)` on unlabeled
+/// expert pairs, with the expectation over its label taken exactly instead of
+/// by sampling: `scale · mean_i Σ_c C(c|x_i) · log(1 − D(x_i, c))`, where
+/// `D = σ(d)` is the discriminator's "expert" probability. Minimising it moves
+/// the selector's mass to the labels under which the discriminator finds the
+/// pair expert-like. `sel: [n, k]` selector logits, `d: [n, k]` discriminator
+/// logits of every pair under every label; adds `scale · ∂loss/∂sel` to `grad`.
+pub fn selector_adversarial(sel: &[f32], d: &[f32], k: usize, scale: f32, grad: &mut [f32]) -> f32 {
+    assert!(sel.len() == d.len() && grad.len() == sel.len() && k > 0);
+    let n = sel.len() / k;
+    let mut p = vec![0.0; sel.len()];
+    softmax(sel, k, &mut p);
+    let mut total = 0.0f64;
+    for i in 0..n {
+        let (pi, di) = (&p[i * k..(i + 1) * k], &d[i * k..(i + 1) * k]);
+        // f_c = log(1 − σ(d_c)) = −softplus(d_c)
+        let f: Vec<f32> = di.iter().map(|&z| -softplus(z)).collect();
+        let mean: f32 = pi.iter().zip(&f).map(|(p, f)| p * f).sum();
+        total += mean as f64;
+        for c in 0..k {
+            grad[i * k + c] += scale * pi[c] * (f[c] - mean) / n.max(1) as f32;
+        }
+    }
+    scale * (total / n.max(1) as f64) as f32
+}
+
+#[cfg(test)]
+mod selector_tests {
+    use super::*;
+    use crate::nn::loss::tests::check;
+
+    #[test]
+    fn selector_loss_gradient_and_direction() {
+        let d = [2.0, -1.0, 0.5, -3.0, 1.0, 0.0];
+        let sel = [0.3, -0.2, 0.1, 1.0, 0.0, -0.5];
+        check(&sel, &|x, g| {
+            g.fill(0.0);
+            selector_adversarial(x, &d, 3, 0.7, g)
+        });
+        // Descending the loss puts mass on the label D finds most expert-like.
+        let mut s = vec![0.0f32; 3];
+        for _ in 0..200 {
+            let mut g = vec![0.0; 3];
+            selector_adversarial(&s, &d[..3], 3, 1.0, &mut g);
+            s.iter_mut().zip(&g).for_each(|(s, g)| *s -= 5.0 * g);
+        }
+        assert!(s[0] > s[1] && s[0] > s[2], "{s:?}");
+    }
+}

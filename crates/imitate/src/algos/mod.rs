@@ -18,6 +18,7 @@ pub mod intention_gan;
 pub mod latent;
 pub mod losses;
 pub mod trainer;
+pub mod triple_gail;
 
 use serde::{Deserialize, Serialize};
 
@@ -138,6 +139,8 @@ pub struct MethodConfig {
     pub contrastive_sigma: f32,
     /// Temperature of the InfoNCE similarities.
     pub contrastive_temp: f32,
+    /// Triple-GAIL's selector `C(c|s,a)` and the ω mixing (off: other methods).
+    pub selector: triple_gail::SelectorConfig,
     /// Discriminator settings.
     pub disc: DiscConfig,
     /// Training procedure.
@@ -155,7 +158,7 @@ impl Default for MethodConfig {
 impl MethodConfig {
     /// Whether the method needs labeled demonstrations.
     pub fn uses_labels(&self) -> bool {
-        self.qc_labeled_coef > 0.0 || self.full_labels
+        self.qc_labeled_coef > 0.0 || self.full_labels || self.selector.enabled
     }
     /// Whether a `Q^c` head exists.
     pub fn has_qc(&self) -> bool {
@@ -189,6 +192,7 @@ pub const METHODS: &[(&str, &str)] = &[
     ("acgail", "ACGAIL: auxiliary classifier C(c|s,a) on the discriminator body, reward - λ_c CE; fully labeled demos"),
     ("intention-gan", "Hausman et al.'s multi-modal GAIL: latent intention, reward log D + λ_I log p(i|s,a) + entropy"),
     ("elastic-infogail", "Elastic-InfoGAIL: learnable Gumbel-softmax p(c) plus a contrastive loss with Gaussian-noise copies; no labels"),
+    ("triple-gail", "Triple-GAIL: D(s,a,c) and a selector C(c|s,a) that labels the unlabeled demos, ω-mixed fake triples"),
     ("bc", "Behaviour cloning per mode: supervised on the small labeled set, code = label"),
     ("bc-unconditional", "Behaviour cloning on all expert rows, no label (the code carries nothing)"),
 ];
@@ -205,6 +209,7 @@ pub fn method(name: &str) -> Result<MethodConfig> {
         "acgail" => Ok(acgail::config()),
         "intention-gan" => Ok(intention_gan::config()),
         "elastic-infogail" => Ok(elastic_infogail::config()),
+        "triple-gail" => Ok(triple_gail::config()),
         "bc" => Ok(MethodConfig {
             trainer: Trainer::BehaviourCloning,
             ..gail::config()

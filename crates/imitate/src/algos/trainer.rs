@@ -26,6 +26,7 @@ use serde::{Deserialize, Serialize};
 use super::discriminator::{DiscGrads, Discriminator, SplitPass};
 use super::latent::{LatentSpace, SkillPrior};
 use super::losses::{gumbel_softmax_backward, info_nce, rim_loss};
+use super::triple_gail::{pick_labels, selector_step, with_label, Selector};
 use super::MethodConfig;
 use crate::data::{DemoSet, Split, Transitions};
 use crate::env::{Env, VecEnv};
@@ -113,10 +114,12 @@ pub struct DiscStats {
     pub acc_policy: f32,
     /// Fraction of expert pairs with `D > 0.5`.
     pub acc_expert: f32,
-    /// Accuracy of `Q^c` on the labeled batch.
+    /// Accuracy of `Q^c` (Triple-GAIL: of the selector) on the labeled batch.
     pub qc_labeled_acc: f32,
-    /// Accuracy of `Q^c` on policy pairs w.r.t. their code.
+    /// Accuracy of `Q^c` (Triple-GAIL: of the selector) on policy pairs w.r.t. their code.
     pub qc_policy_acc: f32,
+    /// Triple-GAIL: the selector's adversarial term `Σ_c C log(1 − D)`.
+    pub selector_adversarial: f32,
     /// L1 error of `Q^ε` on policy pairs.
     pub eps_l1: f32,
     /// Mean conditional entropy of `Q^c` on unlabeled expert pairs.
@@ -179,6 +182,10 @@ impl IterRecord {
             ("disc/rim_cond_entropy", self.disc.rim_cond_entropy as f64),
             ("disc/grad_penalty", self.disc.grad_penalty as f64),
             ("disc/contrastive", self.disc.contrastive as f64),
+            (
+                "disc/selector_adversarial",
+                self.disc.selector_adversarial as f64,
+            ),
             ("ppo/policy_loss", self.ppo.policy_loss as f64),
             ("ppo/value_loss", self.ppo.value_loss as f64),
             ("ppo/entropy", self.ppo.entropy as f64),
@@ -253,6 +260,8 @@ pub struct Learner {
     pub disc: Discriminator,
     /// Latent space (with the learned `p(c)`).
     pub latent: LatentSpace,
+    /// Triple-GAIL's selector `C(c|s,a)`.
+    pub selector: Option<Selector>,
 }
 
 impl Learner {
@@ -277,7 +286,22 @@ impl Learner {
         let qc = if m.has_qc() { num_modes } else { 0 };
         let cond = if m.conditional_disc { latent.k } else { 0 };
         let disc = Discriminator::new(obs_dim + act_dim + cond, qc, m.eps_dim, &m.disc.shape, rng)?;
-        Ok(Learner { ppo, disc, latent })
+        let selector = if m.selector.enabled {
+            Some(Selector::new(
+                obs_dim + act_dim,
+                num_modes,
+                &m.selector,
+                rng,
+            )?)
+        } else {
+            None
+        };
+        Ok(Learner {
+            ppo,
+            disc,
+            latent,
+            selector,
+        })
     }
 
     /// All tensors in one store (`policy.*`, `value.*`, `disc.*`, `prior.theta`).
@@ -285,6 +309,11 @@ impl Learner {
         let mut st = TensorStore::default();
         self.ppo.save_into(&mut st);
         self.disc.save_into(&mut st);
+        if let Some(sel) = &self.selector {
+            for (n, sh, v) in sel.net.tensors("selector") {
+                st.insert(n, sh, v);
+            }
+        }
         if !self.latent.theta.is_empty() {
             st.insert(
                 "prior.theta",
@@ -302,6 +331,9 @@ impl Learner {
     pub fn load(&mut self, st: &TensorStore) -> Result<()> {
         self.ppo.load_from(st)?;
         self.disc.load_from(st)?;
+        if let Some(sel) = &mut self.selector {
+            sel.net.load("selector", st)?;
+        }
         if !self.latent.theta.is_empty() {
             let k = self.latent.theta.len();
             self.latent
@@ -414,13 +446,20 @@ struct ExpertData {
     /// `[n_l, obs + act]` labeled pairs and their labels.
     lab: Vec<f32>,
     lab_y: Vec<usize>,
+    /// Triple-GAIL: `[n_s, obs + act]` pairs the selector labels (the
+    /// unlabeled split), and the labeled pairs without their one-hot label.
+    sel_unl: Vec<f32>,
+    sel_lab: Vec<f32>,
 }
 
 impl ExpertData {
     /// The unlabeled set for the discriminator and the labeled set for `Q^c`.
     /// With `full_labels` every expert row whose ground-truth mode is known
     /// is labeled; with `cond_k > 0` pairs carry their one-hot label.
-    fn new(demos: &DemoSet, full_labels: bool, cond_k: usize) -> Result<Self> {
+    ///
+    /// With a `selector` (Triple-GAIL) the discriminator's real side is the
+    /// labeled set with its labels, and the unlabeled split goes to the selector.
+    fn new(demos: &DemoSet, full_labels: bool, cond_k: usize, selector: bool) -> Result<Self> {
         let u = demos.data.of_split(Split::Unlabeled);
         let l = if full_labels {
             let idx: Vec<usize> = (0..demos.data.len())
@@ -438,6 +477,25 @@ impl ExpertData {
             let v = if truth { &t.mode } else { &t.label };
             v.iter().map(|&m| usize::try_from(m).ok()).collect()
         };
+        if selector {
+            let lab_y = y(&l, false)
+                .ok_or_else(|| Error::config("demos", "labeled rows must have labels"))?;
+            let lab = pairs(
+                &l.obs,
+                &l.actions,
+                l.obs_dim,
+                l.act_dim,
+                Some((&lab_y, cond_k)),
+            );
+            return Ok(ExpertData {
+                unl: lab.clone(),
+                n_unl: l.len(),
+                lab,
+                sel_unl: pairs(&u.obs, &u.actions, u.obs_dim, u.act_dim, None),
+                sel_lab: pairs(&l.obs, &l.actions, l.obs_dim, l.act_dim, None),
+                lab_y,
+            });
+        }
         let unl_codes = if cond_k > 0 {
             Some(y(&u, true).ok_or_else(|| {
                 Error::config("demos", "a conditional discriminator needs the mode of every unlabeled row (`mode` key)")
@@ -456,6 +514,8 @@ impl ExpertData {
             n_unl: u.len(),
             lab: pairs(&l.obs, &l.actions, l.obs_dim, l.act_dim, lc),
             lab_y,
+            sel_unl: Vec::new(),
+            sel_lab: Vec::new(),
         })
     }
 
@@ -480,6 +540,7 @@ fn update_discriminator(
     ex: &ExpertData,
     it: usize,
     threads: usize,
+    mut selector: Option<&mut Selector>,
     rng: &mut Rng,
 ) -> DiscPhase {
     let c = &m.disc;
@@ -516,7 +577,13 @@ fn update_discriminator(
         pass.forward(disc, &x, n, threads);
         let d = pass.d.clone();
         let mut dd = vec![0.0f32; n];
-        let gl = bce_with_logits(&d[..b], &zeros, 0.5 * c.gan_coef, &mut dd[..b])
+        // Triple-GAIL: the policy's triples are a share ω of D's fake side.
+        let omega = if selector.is_some() {
+            m.selector.omega
+        } else {
+            1.0
+        };
+        let gl = bce_with_logits(&d[..b], &zeros, 0.5 * c.gan_coef * omega, &mut dd[..b])
             + bce_with_logits(&d[b..2 * b], &ones, 0.5 * c.gan_coef, &mut dd[b..2 * b]);
         stats.gan_loss += 0.5 * gl;
         stats.acc_policy += d[..b].iter().filter(|&&v| v < 0.0).count() as f32 / b as f32;
@@ -624,6 +691,22 @@ fn update_discriminator(
             stats.grad_penalty += pen / b as f32;
             pass2.backward(disc, Some(&dd2), None, None, &mut grads);
         }
+        if let Some(sel) = selector.as_deref_mut() {
+            stats.selector_adversarial += selector_phase(
+                disc,
+                sel,
+                m,
+                ex,
+                &x[..b * w],
+                &idx_pi,
+                ro,
+                latent,
+                threads,
+                rng,
+                &mut grads,
+                &mut stats,
+            );
+        }
         pass.backward(disc, Some(&dd), dqc.as_deref(), dqe.as_deref(), &mut grads);
         l2_weights(&disc.body, c.weight_reg, &mut grads.body);
         l2_weights(&disc.d, c.weight_reg + c.logit_reg, &mut grads.d);
@@ -646,10 +729,81 @@ fn update_discriminator(
         &mut stats.rim_cond_entropy,
         &mut stats.grad_penalty,
         &mut stats.contrastive,
+        &mut stats.selector_adversarial,
     ] {
         *v /= u;
     }
     DiscPhase { stats, pbar }
+}
+
+/// Triple-GAIL's part of a discriminator step: `D`'s fake triples from the
+/// selector (unlabeled expert pairs with a sampled label, weight `1 − ω`),
+/// whose gradient goes into `grads`, and one selector step. Returns the
+/// selector's adversarial term.
+#[allow(clippy::too_many_arguments)]
+fn selector_phase(
+    disc: &Discriminator,
+    sel: &mut Selector,
+    m: &MethodConfig,
+    ex: &ExpertData,
+    pi_x: &[f32],
+    idx_pi: &[usize],
+    ro: &Rollout,
+    latent: &LatentSpace,
+    threads: usize,
+    rng: &mut Rng,
+    grads: &mut DiscGrads,
+    stats: &mut DiscStats,
+) -> f32 {
+    let (b, k) = (idx_pi.len(), latent.k);
+    let w = disc.body.input_dim() - k;
+    let (mut u, mut lab, mut idx) = (Vec::new(), Vec::new(), Vec::new());
+    sample_rows(
+        &ex.sel_unl,
+        w,
+        ex.sel_unl.len() / w,
+        b,
+        rng,
+        &mut u,
+        &mut idx,
+    );
+    // D's fake side: (s, a, c ~ C(·|s,a)).
+    let picked = pick_labels(sel, &u, b, k, rng);
+    let mut pass = SplitPass::default();
+    pass.forward(disc, &with_label(&u, w, &picked, k), b, threads);
+    let mut dd = vec![0.0; b];
+    let zeros = vec![0.0; b];
+    bce_with_logits(
+        &pass.d,
+        &zeros,
+        0.5 * m.disc.gan_coef * (1.0 - m.selector.omega),
+        &mut dd,
+    );
+    pass.backward(disc, Some(&dd), None, None, grads);
+    // The selector: D's logit of every pair under every label, [b, K].
+    let every: Vec<usize> = (0..b * k).map(|j| j % k).collect();
+    let u_rep: Vec<f32> = u
+        .chunks_exact(w)
+        .flat_map(|r| (0..k).flat_map(move |_| r.iter().copied()))
+        .collect();
+    let mut all = SplitPass::default();
+    all.forward(disc, &with_label(&u_rep, w, &every, k), b * k, threads);
+    sample_rows(&ex.sel_lab, w, ex.lab_y.len(), b, rng, &mut lab, &mut idx);
+    let lab_y: Vec<usize> = idx.iter().map(|&i| ex.lab_y[i]).collect();
+    // Policy pairs without their code columns, labeled with the code.
+    let pi: Vec<f32> = pi_x
+        .chunks_exact(w + k)
+        .flat_map(|r| r[..w].iter().copied())
+        .collect();
+    let ld = ro.latent_dim;
+    let pi_y: Vec<usize> = idx_pi
+        .iter()
+        .map(|&r| latent.code_of(&ro.latent[r * ld..(r + 1) * ld]))
+        .collect();
+    let st = selector_step(sel, &m.selector, k, &u, &all.d, &lab, &lab_y, &pi, &pi_y);
+    stats.qc_labeled_acc += st.labeled_acc;
+    stats.qc_policy_acc += st.policy_acc;
+    st.adversarial
 }
 
 /// Fills `ro.rewards` from the discriminator heads (Algorithm 1, the reward of line 7).
@@ -710,7 +864,7 @@ pub fn train(
     drop(probe);
     demos.check_env(std::path::Path::new("<demonstrations>"), &spec)?;
     let m = &cfg.method;
-    if m.conditional_disc && !m.full_labels {
+    if m.conditional_disc && !m.full_labels && !m.selector.enabled {
         return Err(Error::config(
             "method.conditional_disc",
             "needs method.full_labels (every expert row must carry its label)",
@@ -721,7 +875,22 @@ pub fn train(
     } else {
         0
     };
-    let ex = ExpertData::new(demos, m.full_labels, cond_k)?;
+    if m.selector.enabled && !m.conditional_disc {
+        return Err(Error::config(
+            "method.selector",
+            "Triple-GAIL's selector needs method.conditional_disc",
+        ));
+    }
+    let ex = ExpertData::new(demos, m.full_labels, cond_k, m.selector.enabled)?;
+    if m.selector.enabled && (ex.lab_y.is_empty() || ex.sel_unl.is_empty()) {
+        return Err(Error::config(
+            "demos",
+            format!(
+                "method `{}` needs labeled (split 1) and unlabeled (split 0) expert rows",
+                cfg.algo
+            ),
+        ));
+    }
     if ex.n_unl == 0 {
         return Err(Error::config(
             "demos",
@@ -796,6 +965,7 @@ pub fn train(
             &ex,
             it,
             cfg.threads.max(1),
+            learner.selector.as_mut(),
             &mut rng,
         );
         let dstats = phase.stats;

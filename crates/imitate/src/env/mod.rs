@@ -71,6 +71,11 @@ pub trait Env: Send {
     fn position(&self) -> Option<[f32; 2]> {
         None
     }
+    /// Distance of the thing the current mode moves (a fingertip, an
+    /// object) to the mode's goal, for envs that have goals.
+    fn goal_distance(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// Builds identical fresh environments (one per parallel worker).

@@ -1,6 +1,7 @@
 //! Reinforcement learning: a Gaussian policy, rollouts with per-episode latent
 //! codes, and PPO with GAE.
 
+pub mod expert;
 pub mod policy;
 pub mod ppo;
 pub mod rollout;

@@ -23,14 +23,15 @@ pub struct TaskRewardProgress {
 
 use serde::Serialize;
 
-/// Trains a policy with PPO on the evaluation reward of `mode`, calling
-/// `on_iter` after every iteration; returns the learner.
+/// Trains a policy with PPO on the evaluation reward of `mode` (times
+/// `reward_scale`), calling `on_iter` after every iteration; returns the learner.
 pub fn train_on_task_reward(
     make_env: &dyn Fn() -> Result<Box<dyn Env>>,
     mode: usize,
     config: PpoConfig,
     iterations: usize,
     seed: u64,
+    reward_scale: f32,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
 ) -> Result<Ppo> {
     let envs = (0..config.n_envs)
@@ -53,7 +54,9 @@ pub fn train_on_task_reward(
     let mut ro = Rollout::new(config.n_envs, config.n_steps, spec.obs_dim, spec.act_dim, 0);
     for it in 0..iterations {
         ro.collect(&mut venv, &mut ppo.policy, &mut NoLatent, false, &mut rng);
-        ro.rewards.copy_from_slice(&ro.eval_reward);
+        for (r, e) in ro.rewards.iter_mut().zip(&ro.eval_reward) {
+            *r = e * reward_scale;
+        }
         ppo.prepare(&mut ro);
         let stats = ppo.update(&ro, &mut rng, None);
         let mean = ro.eval_reward.iter().sum::<f32>() / ro.len() as f32;
@@ -81,9 +84,15 @@ mod tests {
             ..Default::default()
         };
         let mut curve = Vec::new();
-        train_on_task_reward(&|| make("trajectory2d", None), 1, cfg, 40, 0, &mut |p| {
-            curve.push(p.mean_eval_reward)
-        })
+        train_on_task_reward(
+            &|| make("trajectory2d", None),
+            1,
+            cfg,
+            40,
+            0,
+            1.0,
+            &mut |p| curve.push(p.mean_eval_reward),
+        )
         .unwrap();
         let first = curve[0];
         let last = curve[curve.len() - 3..].iter().sum::<f32>() / 3.0;

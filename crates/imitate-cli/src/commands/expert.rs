@@ -1,0 +1,72 @@
+//! `imitate expert`: trains the demonstrator of one mode with PPO on the
+//! mode's own reward and stores it where `imitate demos` looks for it.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use imitate::rl::expert::{train_expert, ExpertConfig};
+
+use crate::ui::Ui;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub env: super::EnvArgs,
+    /// Mode to demonstrate.
+    #[arg(long)]
+    pub mode: usize,
+    /// Env steps of training (default: 500,000).
+    #[arg(long)]
+    pub env_steps: Option<usize>,
+    /// Setting override KEY=VALUE (repeatable), e.g. `ppo.n_envs=32`, `reward_scale=0.1`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output folder (default: experts/ENV); writes mode-K.safetensors and mode-K.json.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Overwrite this mode's existing expert.
+    #[arg(long)]
+    pub force: bool,
+}
+
+pub fn run(a: Args, ui: &Ui) -> Result<()> {
+    let mut cfg: ExpertConfig = crate::overrides::apply(&ExpertConfig::default(), &a.set)?;
+    if let Some(n) = a.env_steps {
+        cfg.total_env_steps = n;
+    }
+    let make = crate::envs::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
+    let dir = a
+        .out
+        .clone()
+        .unwrap_or_else(|| crate::envs::default_expert_dir(&a.env.env));
+    let iters = cfg.total_env_steps.div_ceil(cfg.ppo.batch_size()).max(1);
+    let pb = ui.bar(iters as u64, "expert");
+    let rec = train_expert(&*make, a.mode, &cfg, a.seed, &dir, a.force, &mut |p| {
+        pb.set_position(p.iteration as u64 + 1);
+        pb.set_message(format!("reward/step {:.3}", p.mean_eval_reward));
+        ui.detail(format!(
+            "iter {} steps {} eval_reward/step {:.4} kl {:.4}",
+            p.iteration, p.env_steps, p.mean_eval_reward, p.ppo.approx_kl
+        ));
+    })?;
+    pb.finish_and_clear();
+    let dist = rec
+        .eval_final_goal_distance
+        .map(|d| format!(", final goal distance {d:.4}"))
+        .unwrap_or_default();
+    ui.info(format!(
+        "{} mode {}: return {:.2} over {:.0} steps{dist} (deterministic, {} episodes); trained {} steps in {:.1}s -> {}",
+        a.env.env,
+        a.mode,
+        rec.eval_return,
+        rec.eval_length,
+        cfg.eval_episodes,
+        cfg.total_env_steps,
+        rec.train_seconds,
+        dir.display()
+    ));
+    Ok(())
+}

@@ -1,0 +1,399 @@
+//! The paper's multi-mode MuJoCo tasks on the gymnasium v5 physics.
+//!
+//! | id | modes | obs | steps | training reward | evaluation reward of mode k |
+//! |---|---|---|---|---|---|
+//! | `reacher6` | 6 targets | 6 | 50 | `-Σa²` | `-‖tip − target_k‖ − Σa²` |
+//! | `pusher6` | 6 goals | 20 | 100 | `-0.1Σa²` | gymnasium's Pusher reward with goal k |
+//! | `walker2d` | forward, backward, balance | 17 | 1000 | `healthy − 1e-3Σa²` | `g_k(v_x) + healthy − 1e-3Σa²` |
+//! | `humanoid` | forward, backward, balance | 348 | 1000 | `5·healthy − costs` | `1.25·g_k(v_x) + 5·healthy − costs` |
+//!
+//! with `g_0(v) = v` (run forward), `g_1(v) = −v` (run backward), `g_2(v) =
+//! −|v|` (balance). The goal never enters the observation (Reacher drops the
+//! target and the fingertip-target vector, Pusher the goal position), so the
+//! mode is visible only in the behaviour. The training reward is the same for
+//! every mode (it would otherwise leak the label); the mode's reward is
+//! [`StepResult::eval_reward`], which experts are trained on.
+//!
+//! Actions are in `[-1, 1]` and scaled to the actuator range (Pusher ±2,
+//! Humanoid ±0.4); the costs use the scaled action, as gymnasium does.
+
+use std::f64::consts::PI;
+
+use imitate::env::{merge_json, Env, EnvSpec, StepResult};
+use imitate::rng::{seeded, Rng};
+use imitate::{Error, Result};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+
+use crate::gym::{GymEnv, GymStep, Kind};
+
+/// The env ids of this crate.
+pub const MUJOCO_ENVS: &[&str] = &["reacher6", "pusher6", "walker2d", "humanoid"];
+
+/// Multi-target Reacher.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReacherConfig {
+    /// Targets, evenly spaced on a circle (angle `2πk/K`).
+    pub num_modes: usize,
+    /// Radius of the target circle. The paper's text says 1.5, which the
+    /// 0.21-long arm cannot reach; the authors' code uses 0.15, as here.
+    pub target_radius: f64,
+    /// Episode length.
+    pub max_steps: usize,
+}
+
+impl Default for ReacherConfig {
+    fn default() -> Self {
+        ReacherConfig {
+            num_modes: 6,
+            target_radius: 0.15,
+            max_steps: 50,
+        }
+    }
+}
+
+impl ReacherConfig {
+    /// Target `k` in the arena plane.
+    pub fn target(&self, k: usize) -> [f64; 2] {
+        let a = 2.0 * PI * k as f64 / self.num_modes as f64;
+        [self.target_radius * a.cos(), self.target_radius * a.sin()]
+    }
+}
+
+/// Multi-goal Pusher.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PusherConfig {
+    /// Goal offsets `(slide-y joint, slide-x joint)`, one per mode, in the
+    /// order of the model's joints (y first, as gymnasium writes
+    /// `qpos[-2:]`). Defaults: the authors' six goals, i.e. world positions
+    /// `(0.45 + b, −0.05 + a)` for each `[a, b]`.
+    pub goals: Vec<[f64; 2]>,
+    /// Fixed cylinder offset `(slide-y, slide-x)` (authors: `(0, −0.2)`).
+    pub cylinder: [f64; 2],
+    /// Episode length.
+    pub max_steps: usize,
+}
+
+impl Default for PusherConfig {
+    fn default() -> Self {
+        PusherConfig {
+            goals: vec![
+                [0.0, 0.0],
+                [0.0, -0.43],
+                [0.0, -0.86],
+                [0.2, 0.0],
+                [0.2, -0.43],
+                [0.2, -0.86],
+            ],
+            cylinder: [0.0, -0.2],
+            max_steps: 100,
+        }
+    }
+}
+
+/// Walker2d or Humanoid with three locomotion modes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LocomotionConfig {
+    /// Episode length.
+    pub max_steps: usize,
+    /// Half-width of the uniform noise on the initial `qpos`, `qvel`
+    /// (gymnasium: 5e-3 Walker2d, 1e-2 Humanoid).
+    pub reset_noise: f64,
+    /// End the episode when the body falls (gymnasium's default).
+    pub terminate_when_unhealthy: bool,
+}
+
+impl LocomotionConfig {
+    fn for_kind(kind: Kind) -> Self {
+        LocomotionConfig {
+            max_steps: 1000,
+            reset_noise: if kind == Kind::Humanoid { 1e-2 } else { 5e-3 },
+            terminate_when_unhealthy: true,
+        }
+    }
+}
+
+/// The task-specific part of a [`MultiGoalEnv`].
+#[derive(Clone, Debug)]
+enum Task {
+    Reacher(ReacherConfig),
+    Pusher(PusherConfig),
+    Locomotion(LocomotionConfig),
+}
+
+/// A multi-mode MuJoCo task (see the module doc for the table).
+pub struct MultiGoalEnv {
+    task: Task,
+    gym: GymEnv,
+    spec: EnvSpec,
+    /// Actuator range: policy actions in [-1, 1] are multiplied by it.
+    ctrl_scale: f64,
+    mode: usize,
+    t: usize,
+    ctrl: Vec<f64>,
+    gym_obs: Vec<f64>,
+    rng: Rng,
+}
+
+/// Builds the MuJoCo env `name` with optional parameter overrides (JSON).
+pub fn make(name: &str, params: Option<&serde_json::Value>) -> Result<MultiGoalEnv> {
+    fn cfg<T: Serialize + serde::de::DeserializeOwned>(
+        base: T,
+        p: Option<&serde_json::Value>,
+    ) -> Result<T> {
+        match p {
+            Some(p) => merge_json(&base, p),
+            None => Ok(base),
+        }
+    }
+    let (kind, task) = match name {
+        "reacher6" => (
+            Kind::Reacher,
+            Task::Reacher(cfg(ReacherConfig::default(), params)?),
+        ),
+        "pusher6" => (
+            Kind::Pusher,
+            Task::Pusher(cfg(PusherConfig::default(), params)?),
+        ),
+        "walker2d" => (
+            Kind::Walker2d,
+            Task::Locomotion(cfg(LocomotionConfig::for_kind(Kind::Walker2d), params)?),
+        ),
+        "humanoid" => (
+            Kind::Humanoid,
+            Task::Locomotion(cfg(LocomotionConfig::for_kind(Kind::Humanoid), params)?),
+        ),
+        other => {
+            return Err(Error::UnknownEnv {
+                name: other.into(),
+                known: MUJOCO_ENVS.join(", "),
+            })
+        }
+    };
+    MultiGoalEnv::new(name, kind, task)
+}
+
+impl MultiGoalEnv {
+    fn new(name: &str, kind: Kind, task: Task) -> Result<Self> {
+        let gym = GymEnv::new(kind)?;
+        let (num_modes, max_steps, params, obs_dim) = match &task {
+            Task::Reacher(c) => {
+                if c.num_modes < 1 || c.max_steps < 1 || !(c.target_radius > 0.0) {
+                    return Err(Error::config(
+                        "env.params",
+                        "reacher6 needs num_modes ≥ 1, max_steps ≥ 1, target_radius > 0",
+                    ));
+                }
+                (c.num_modes, c.max_steps, serde_json::to_value(c), 6)
+            }
+            Task::Pusher(c) => {
+                if c.goals.is_empty() || c.max_steps < 1 {
+                    return Err(Error::config(
+                        "env.params",
+                        "pusher6 needs at least one goal and max_steps ≥ 1",
+                    ));
+                }
+                (c.goals.len(), c.max_steps, serde_json::to_value(c), 20)
+            }
+            Task::Locomotion(c) => {
+                if c.max_steps < 1 || !(c.reset_noise >= 0.0) {
+                    return Err(Error::config(
+                        "env.params",
+                        "max_steps ≥ 1 and reset_noise ≥ 0 required",
+                    ));
+                }
+                (3, c.max_steps, serde_json::to_value(c), gym.obs_dim())
+            }
+        };
+        let ctrl_scale = match kind {
+            Kind::Pusher => 2.0,
+            Kind::Humanoid => 0.4,
+            _ => 1.0,
+        };
+        let spec = EnvSpec {
+            id: name.to_string(),
+            obs_dim,
+            act_dim: gym.act_dim(),
+            num_modes,
+            max_steps,
+            params: params.expect("config serialises"),
+        };
+        Ok(MultiGoalEnv {
+            ctrl: vec![0.0; gym.act_dim()],
+            gym_obs: vec![0.0; gym.obs_dim()],
+            task,
+            gym,
+            spec,
+            ctrl_scale,
+            mode: 0,
+            t: 0,
+            rng: seeded(0),
+        })
+    }
+
+    /// The underlying gymnasium task (state, bodies).
+    pub fn gym(&self) -> &GymEnv {
+        &self.gym
+    }
+
+    /// Reacher: distance of the fingertip to the current mode's target; Pusher:
+    /// distance of the object to the current goal; `None` for locomotion.
+    fn goal_dist(&self) -> Option<f64> {
+        let (p, g) = match &self.task {
+            Task::Reacher(c) => (self.gym.body_pos(0), c.target(self.mode)),
+            Task::Pusher(_) => (self.gym.body_pos(1), {
+                let g = self.gym.body_pos(2);
+                [g[0], g[1]]
+            }),
+            Task::Locomotion(_) => return None,
+        };
+        Some(((p[0] - g[0]).powi(2) + (p[1] - g[1]).powi(2)).sqrt())
+    }
+
+    fn write_obs(&self, obs: &mut [f32]) {
+        let g = &self.gym_obs;
+        match &self.task {
+            // cos q0, cos q1, sin q0, sin q1, q̇0, q̇1 (target and tip-target vector dropped).
+            Task::Reacher(_) => {
+                for (o, i) in obs.iter_mut().zip([0, 1, 2, 3, 6, 7]) {
+                    *o = g[i] as f32;
+                }
+            }
+            // qpos[:7], qvel[:7], tip, object (goal position dropped).
+            Task::Pusher(_) => {
+                for (o, x) in obs.iter_mut().zip(&g[..20]) {
+                    *o = *x as f32;
+                }
+            }
+            Task::Locomotion(_) => {
+                for (o, x) in obs.iter_mut().zip(g) {
+                    *o = *x as f32;
+                }
+            }
+        }
+    }
+
+    fn uniform(&mut self, half: f64) -> f64 {
+        if half > 0.0 {
+            self.rng.gen_range(-half..half)
+        } else {
+            0.0
+        }
+    }
+
+    fn rewards(&self, s: &GymStep) -> (f64, f64) {
+        match &self.task {
+            Task::Reacher(_) => (-s.ctrl_cost, s.reward),
+            Task::Pusher(_) => (-s.ctrl_cost, s.reward),
+            Task::Locomotion(_) => {
+                let (w, bonus) = match self.gym.kind {
+                    Kind::Humanoid => (1.25, 5.0),
+                    _ => (1.0, 1.0),
+                };
+                let base = bonus * f64::from(u8::from(s.healthy)) - s.ctrl_cost - s.contact_cost;
+                let v = s.x_velocity;
+                let g = match self.mode {
+                    0 => v,
+                    1 => -v,
+                    _ => -v.abs(),
+                };
+                (base, base + w * g)
+            }
+        }
+    }
+}
+
+impl Env for MultiGoalEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64, mode: Option<usize>, obs: &mut [f32]) -> usize {
+        self.rng = seeded(seed);
+        self.mode = match mode {
+            Some(m) => {
+                assert!(m < self.spec.num_modes, "mode {m} out of range");
+                m
+            }
+            None => self.rng.gen_range(0..self.spec.num_modes),
+        };
+        self.t = 0;
+        let mut qpos = self.gym.init_qpos.clone();
+        let mut qvel = self.gym.init_qvel.clone();
+        let (nq, nv) = (qpos.len(), qvel.len());
+        match self.task.clone() {
+            Task::Reacher(c) => {
+                qpos[0] = self.uniform(PI);
+                qpos[1] = self.uniform(PI / 2.0);
+                qpos[2..4].copy_from_slice(&c.target(self.mode));
+                for v in &mut qvel[..2] {
+                    *v = self.uniform(0.005);
+                }
+            }
+            Task::Pusher(c) => {
+                qpos[nq - 4..nq - 2].copy_from_slice(&c.cylinder);
+                qpos[nq - 2..].copy_from_slice(&c.goals[self.mode]);
+                for v in &mut qvel[..nv - 4] {
+                    *v = self.uniform(0.005);
+                }
+            }
+            Task::Locomotion(c) => {
+                for q in qpos.iter_mut() {
+                    *q += self.uniform(c.reset_noise);
+                }
+                for v in qvel.iter_mut() {
+                    *v += self.uniform(c.reset_noise);
+                }
+            }
+        }
+        self.gym
+            .set_state(&qpos, &qvel)
+            .expect("state sizes come from the model");
+        self.gym.observe(&mut self.gym_obs);
+        self.write_obs(obs);
+        self.mode
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> StepResult {
+        for (c, a) in self.ctrl.iter_mut().zip(action) {
+            *c = f64::from(*a) * self.ctrl_scale;
+        }
+        let s = self.gym.step(&self.ctrl, &mut self.gym_obs);
+        self.t += 1;
+        self.write_obs(obs);
+        let (reward, eval) = self.rewards(&s);
+        let terminated = match &self.task {
+            Task::Locomotion(c) => c.terminate_when_unhealthy && s.terminated,
+            _ => false,
+        };
+        StepResult {
+            reward: reward as f32,
+            eval_reward: eval as f32,
+            terminated,
+            truncated: !terminated && self.t >= self.spec.max_steps,
+        }
+    }
+
+    fn mode(&self) -> usize {
+        self.mode
+    }
+
+    fn goal_distance(&self) -> Option<f64> {
+        self.goal_dist()
+    }
+
+    fn position(&self) -> Option<[f32; 2]> {
+        let p = match &self.task {
+            Task::Reacher(_) => self.gym.body_pos(0),
+            Task::Pusher(_) => self.gym.body_pos(1),
+            Task::Locomotion(_) => {
+                let q = self.gym.sim.data.qpos();
+                [q[0], q[1], 0.0]
+            }
+        };
+        Some([p[0] as f32, p[1] as f32])
+    }
+}

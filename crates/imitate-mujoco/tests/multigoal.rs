@@ -1,0 +1,128 @@
+//! The multi-goal tasks: shapes, resets, reachability of every Reacher target
+//! by a hand-written controller, distinct locomotion rewards, parallel envs.
+
+use imitate::env::{Env, VecEnv};
+use imitate_mujoco::multigoal::ReacherConfig;
+use imitate_mujoco::{make, make_boxed, MUJOCO_ENVS};
+
+#[test]
+fn specs_have_the_documented_shapes() {
+    let want = [
+        ("reacher6", 6, 2, 6, 50),
+        ("pusher6", 20, 7, 6, 100),
+        ("walker2d", 17, 6, 3, 1000),
+        ("humanoid", 348, 17, 3, 1000),
+    ];
+    for (name, obs, act, modes, steps) in want {
+        let mut env = make(name, None).unwrap();
+        let s = env.spec().clone();
+        assert_eq!(
+            (s.obs_dim, s.act_dim, s.num_modes, s.max_steps),
+            (obs, act, modes, steps),
+            "{name}"
+        );
+        let mut o = vec![f32::NAN; obs];
+        assert_eq!(env.reset(3, Some(modes - 1), &mut o), modes - 1);
+        assert!(o.iter().all(|x| x.is_finite()), "{name}: {o:?}");
+        let r = env.step(&vec![0.5; act], &mut o);
+        assert!(r.reward.is_finite() && r.eval_reward.is_finite(), "{name}");
+    }
+    assert_eq!(MUJOCO_ENVS.len(), 4);
+}
+
+#[test]
+fn bad_names_and_parameters_are_errors() {
+    let e = make("reacher7", None).err().unwrap().to_string();
+    assert!(e.contains("reacher7") && e.contains("reacher6"), "{e}");
+    let e = make("reacher6", Some(&serde_json::json!({"radius": 1})))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("radius") && e.contains("target_radius"), "{e}");
+    assert!(make("reacher6", Some(&serde_json::json!({"num_modes": 0}))).is_err());
+}
+
+/// Inverse kinematics plus a PD controller reaches every target from random
+/// initial angles: the targets are physically reachable and distinct.
+#[test]
+fn every_reacher_target_is_reachable() {
+    let cfg = ReacherConfig::default();
+    let (l1, l2) = (0.1, 0.11);
+    for k in 0..cfg.num_modes {
+        for seed in 0..3 {
+            let mut env = make("reacher6", None).unwrap();
+            let mut o = vec![0.0; 6];
+            env.reset(seed, Some(k), &mut o);
+            let [x, y] = cfg.target(k);
+            let c1 = (x * x + y * y - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
+            let q1: f64 = c1.acos();
+            let q0 = y.atan2(x) - (l2 * q1.sin()).atan2(l1 + l2 * q1.cos());
+            let mut rewards = 0.0;
+            for _ in 0..50 {
+                let q = env.gym().sim.data.qpos();
+                let v = env.gym().sim.data.qvel();
+                let wrap = |a: f64| {
+                    (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI)
+                        - std::f64::consts::PI
+                };
+                let a0 = (2.0 * wrap(q0 - q[0]) - 0.3 * v[0]).clamp(-1.0, 1.0);
+                let a1 = (2.0 * wrap(q1 - q[1]) - 0.3 * v[1]).clamp(-1.0, 1.0);
+                rewards += env.step(&[a0 as f32, a1 as f32], &mut o).eval_reward;
+            }
+            let d = env.goal_distance().unwrap();
+            assert!(
+                d < 0.01,
+                "target {k} seed {seed}: final distance {d}, return {rewards}"
+            );
+            // Distinct: every other target is far.
+            let tip = env.position().unwrap();
+            for j in (0..cfg.num_modes).filter(|&j| j != k) {
+                let t = cfg.target(j);
+                let dj = ((tip[0] as f64 - t[0]).powi(2) + (tip[1] as f64 - t[1]).powi(2)).sqrt();
+                assert!(dj > 0.1, "target {k} is close to target {j}");
+            }
+        }
+    }
+}
+
+#[test]
+fn locomotion_modes_score_the_same_motion_differently() {
+    for name in ["walker2d", "humanoid"] {
+        let mut sums = [0.0f32; 3];
+        for (m, sum) in sums.iter_mut().enumerate() {
+            let mut env = make(name, None).unwrap();
+            let n = env.spec().act_dim;
+            let mut o = vec![0.0; env.spec().obs_dim];
+            env.reset(7, Some(m), &mut o);
+            for t in 0..20 {
+                let a: Vec<f32> = (0..n).map(|i| ((t * n + i) as f32 * 0.7).sin()).collect();
+                *sum += env.step(&a, &mut o).eval_reward;
+            }
+        }
+        // Same seed and actions: only the mode's velocity term differs; balance
+        // is never better than both directed modes.
+        assert!(sums[0] != sums[1], "{name}: {sums:?}");
+        assert!(sums[2] <= sums[0].max(sums[1]) + 1e-4, "{name}: {sums:?}");
+    }
+}
+
+#[test]
+fn threads_give_the_same_rollout_as_one() {
+    let run = |threads: usize| {
+        let envs = (0..4)
+            .map(|_| make_boxed("walker2d", None).unwrap())
+            .collect();
+        let mut v = VecEnv::new(envs, 11);
+        v.threads = threads;
+        v.reset_all();
+        let n = v.len() * v.spec().act_dim;
+        let mut out = Vec::new();
+        for t in 0..30 {
+            let a: Vec<f32> = (0..n).map(|i| ((t * n + i) as f32).cos()).collect();
+            v.step(&a);
+            out.extend_from_slice(v.obs());
+        }
+        out
+    };
+    assert_eq!(run(1), run(2));
+}

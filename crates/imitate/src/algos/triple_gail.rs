@@ -1,0 +1,204 @@
+//! Triple-GAIL (Fei et al., IJCAI 2020): policy `π(a|s,c)`, a discriminator
+//! `D(s,a,c)` of state-action-label triples, and a selector `C(c|s,a)`, as
+//! in Triple-GAN.
+//!
+//! Objective (the survey slides' Algorithm 1, in this crate's convention
+//! where `D` is the probability of "expert"):
+//!
+//! - `D` maximises `E_E[log D(s,a,c)] + ω E_π[log(1 − D(s,a,c))]
+//!   + (1 − ω) E_{(s,a)~E, c~C}[log(1 − D(s,a,c))]`: real triples are
+//!   labeled expert pairs; fake ones are the policy's pairs with their code
+//!   and unlabeled expert pairs with a label the selector picked.
+//! - `C` minimises `(1 − ω) E_{(s,a)~E, c~C}[log(1 − D(s,a,c))] + λ_E R_E +
+//!   λ_G R_G`, with `R_E` its cross-entropy on labeled expert pairs and `R_G`
+//!   on the policy's pairs with their codes.
+//! - The policy is rewarded `−log(1 − D(s,a,c))` (the slides' `−log D` of a
+//!   "fake" probability) and gets the entropy bonus λ_H.
+//!
+//! Choices where the sources leave it open, and why:
+//! - Semi-supervised, like the rest of this crate: the labeled set is the
+//!   small labeled split, and the selector labels the unlabeled split. With
+//!   `method.full_labels` every expert row is labeled (the original paper's
+//!   setting).
+//! - The selector's adversarial term needs a gradient through the label it
+//!   picks. With K small the expectation over `c ~ C` is computed exactly,
+//!   `Σ_c C(c|s,a) log(1 − D(s,a,c))` (K discriminator evaluations per pair),
+//!   instead of Triple-GAN's score-function estimate: no variance, same
+//!   expectation. `D`'s fake triples sample one label per pair.
+//! - ω = 0.5 and λ_G = 0.1 are Triple-GAN's α and α_P; λ_E = 1. The selector
+//!   is its own MLP (100, 100, tanh), since `D`'s body sees the label. Codes
+//!   are drawn uniformly (the labeled set, `D`'s real side, is balanced).
+
+use serde::{Deserialize, Serialize};
+
+use super::losses::selector_adversarial;
+use super::{gail, MethodConfig, SkillPrior};
+use crate::error::Result;
+use crate::nn::loss::softmax_cross_entropy;
+use crate::nn::{Activation, Adam, AdamConfig, Init, Mlp, MlpCache, MlpConfig};
+use crate::rng::{categorical, Rng};
+
+/// The selector `C(c|s,a)` and its mixing weights (off for other methods).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SelectorConfig {
+    /// Use a selector at all (Triple-GAIL).
+    pub enabled: bool,
+    /// ω: share of the policy's triples among `D`'s fake ones (the rest are selector-labeled).
+    pub omega: f32,
+    /// λ_E: weight of the selector's cross-entropy on labeled expert pairs.
+    pub labeled_coef: f32,
+    /// λ_G: weight of its cross-entropy on the policy's pairs with their codes.
+    pub generated_coef: f32,
+    /// Hidden widths of the selector network.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate of the selector.
+    pub lr: f32,
+}
+
+impl Default for SelectorConfig {
+    fn default() -> Self {
+        SelectorConfig {
+            enabled: false,
+            omega: 0.5,
+            labeled_coef: 1.0,
+            generated_coef: 0.1,
+            hidden: vec![100, 100],
+            lr: 1e-3,
+        }
+    }
+}
+
+/// Triple-GAIL's settings.
+pub fn config() -> MethodConfig {
+    MethodConfig {
+        skill_prior: SkillPrior::Uniform,
+        conditional_disc: true,
+        policy_entropy_coef: 1e-3,
+        selector: SelectorConfig {
+            enabled: true,
+            ..Default::default()
+        },
+        ..gail::config()
+    }
+}
+
+/// The selector network with its optimiser.
+pub struct Selector {
+    /// `[obs + act] -> [K]` label logits.
+    pub net: Mlp,
+    opt: Adam,
+    cache: MlpCache,
+}
+
+impl Selector {
+    /// A fresh selector on `(s, a)` pairs of width `in_dim`.
+    pub fn new(in_dim: usize, k: usize, cfg: &SelectorConfig, rng: &mut Rng) -> Result<Self> {
+        let net = Mlp::new(
+            MlpConfig::new(in_dim, &cfg.hidden, k, Activation::Tanh).with_init(Init::Orthogonal {
+                hidden_gain: std::f32::consts::SQRT_2,
+                output_gain: 0.01,
+            }),
+            rng,
+        )?;
+        let opt = Adam::new(AdamConfig::lr(cfg.lr), net.num_params());
+        Ok(Selector {
+            net,
+            opt,
+            cache: MlpCache::default(),
+        })
+    }
+
+    /// `[n, K]` label logits of `x: [n, obs + act]`.
+    pub fn logits(&mut self, x: &[f32], n: usize) -> Vec<f32> {
+        self.net.forward(x, n, &mut self.cache).to_vec()
+    }
+}
+
+/// One-hot labels appended to `(s, a)` rows: `[n, w] -> [n, w + k]`.
+pub fn with_label(x: &[f32], w: usize, labels: &[usize], k: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(labels.len() * (w + k));
+    for (row, &c) in x.chunks_exact(w).zip(labels) {
+        out.extend_from_slice(row);
+        out.extend((0..k).map(|j| if j == c { 1.0 } else { 0.0 }));
+    }
+    out
+}
+
+/// What one selector step reports.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SelectorStep {
+    /// Accuracy of the selector on the labeled batch.
+    pub labeled_acc: f32,
+    /// Accuracy of the selector on the policy batch (its code).
+    pub policy_acc: f32,
+    /// The adversarial term `Σ_c C log(1 − D)` (mean).
+    pub adversarial: f32,
+}
+
+/// Samples the selector's labels for unlabeled expert pairs `u: [n, w]`
+/// (one per pair, from `C(·|s,a)`), for `D`'s fake side.
+pub fn pick_labels(sel: &mut Selector, u: &[f32], n: usize, k: usize, rng: &mut Rng) -> Vec<usize> {
+    let z = sel.logits(u, n);
+    let mut p = vec![0.0; z.len()];
+    crate::nn::loss::softmax(&z, k, &mut p);
+    p.chunks_exact(k).map(|row| categorical(rng, row)).collect()
+}
+
+/// One gradient step of the selector: exact adversarial term on unlabeled
+/// pairs `u` given `d_all: [n_u, K]` (D's logit of each pair under each label),
+/// cross-entropy on labeled pairs `(lab, lab_y)` and policy pairs `(pi, pi_y)`.
+#[allow(clippy::too_many_arguments)]
+pub fn selector_step(
+    sel: &mut Selector,
+    cfg: &SelectorConfig,
+    k: usize,
+    u: &[f32],
+    d_all: &[f32],
+    lab: &[f32],
+    lab_y: &[usize],
+    pi: &[f32],
+    pi_y: &[usize],
+) -> SelectorStep {
+    let mut grads = sel.net.zero_grads();
+    let mut out = SelectorStep::default();
+    let acc = |z: &[f32], y: &[usize]| {
+        z.chunks_exact(k)
+            .zip(y)
+            .filter(|(r, &y)| crate::metrics::classifier::argmax(r) == y)
+            .count() as f32
+            / y.len().max(1) as f32
+    };
+    let parts: [(&[f32], Option<&[usize]>, f32); 3] = [
+        (u, None, 1.0 - cfg.omega),
+        (lab, Some(lab_y), cfg.labeled_coef),
+        (pi, Some(pi_y), cfg.generated_coef),
+    ];
+    for (part, (x, y, coef)) in parts.into_iter().enumerate() {
+        let n = match y {
+            Some(y) => y.len(),
+            None => d_all.len() / k,
+        };
+        if n == 0 || coef == 0.0 {
+            continue;
+        }
+        // [n, obs + act] -> [n, K]
+        let z = sel.net.forward(x, n, &mut sel.cache).to_vec();
+        let mut dz = vec![0.0; z.len()];
+        match y {
+            None => out.adversarial = selector_adversarial(&z, d_all, k, coef, &mut dz) / coef,
+            Some(y) => {
+                softmax_cross_entropy(&z, y, k, coef, &mut dz);
+                if part == 1 {
+                    out.labeled_acc = acc(&z, y);
+                } else {
+                    out.policy_acc = acc(&z, y);
+                }
+            }
+        }
+        sel.net.backward(&mut sel.cache, &dz, &mut grads, None);
+    }
+    crate::nn::clip_global_norm(&mut [&mut grads], 1.0);
+    sel.opt.step(&mut sel.net.params, &grads);
+    out
+}

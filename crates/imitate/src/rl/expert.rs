@@ -1,0 +1,306 @@
+//! Per-mode expert policies trained with PPO on a mode's own reward, stored on
+//! disk and replayed as the demonstrators of an env without a scripted expert
+//! (the MuJoCo tasks).
+//!
+//! Files: `DIR/mode-K.safetensors` (policy and value tensors) beside
+//! `DIR/mode-K.json` ([`ExpertRecord`]: env spec, policy shape, the figures of
+//! its final evaluation). Demonstrations act as the authors' do: the
+//! deterministic action `tanh(mean)` plus `N(0, noise_std²)` noise, clipped.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::policy::{GaussianPolicy, PolicyConfig};
+use super::ppo::{Ppo, PpoConfig};
+use super::sanity::{train_on_task_reward, TaskRewardProgress};
+use crate::env::{Env, EnvSpec, Expert};
+use crate::error::{Error, Result};
+use crate::nn::{MlpCache, TensorStore};
+use crate::rng::{child_seed, normal, seeded, Rng};
+
+/// How to train one expert.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ExpertConfig {
+    /// PPO settings (defaults: common MuJoCo PPO settings, not the
+    /// imitation defaults: 16 envs × 256 steps, 10 epochs of 32 minibatches,
+    /// lr 3e-4, no KL schedule).
+    pub ppo: PpoConfig,
+    /// Env steps of training.
+    pub total_env_steps: usize,
+    /// Episodes of the final deterministic evaluation.
+    pub eval_episodes: usize,
+    /// Multiplier of the reward PPO sees (value targets of locomotion returns
+    /// are in the hundreds otherwise).
+    pub reward_scale: f32,
+}
+
+impl Default for ExpertConfig {
+    fn default() -> Self {
+        ExpertConfig {
+            ppo: PpoConfig {
+                n_envs: 16,
+                n_steps: 256,
+                epochs: 10,
+                minibatches: 32,
+                surrogate_coef: 1.0,
+                value_coef: 0.5,
+                max_grad_norm: 0.5,
+                policy_lr: 3e-4,
+                value_lr: 3e-4,
+                kl_schedule: super::ppo::KlSchedule {
+                    enabled: false,
+                    ..Default::default()
+                },
+                ..PpoConfig::default()
+            },
+            total_env_steps: 500_000,
+            eval_episodes: 20,
+            reward_scale: 1.0,
+        }
+    }
+}
+
+/// What `mode-K.json` holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExpertRecord {
+    /// The env the expert was trained on (id and parameters).
+    pub env: EnvSpec,
+    /// The mode it demonstrates.
+    pub mode: usize,
+    /// Policy shape, to rebuild it before loading the tensors.
+    pub policy: PolicyConfig,
+    /// The training settings.
+    pub config: ExpertConfig,
+    /// Seed of the training.
+    pub seed: u64,
+    /// Wall time of the training, seconds.
+    pub train_seconds: f64,
+    /// Deterministic evaluation: mean episode return of the mode's reward.
+    pub eval_return: f64,
+    /// Deterministic evaluation: mean episode length.
+    pub eval_length: f64,
+    /// Deterministic evaluation: mean final distance to the goal, where the env has one.
+    pub eval_final_goal_distance: Option<f64>,
+    /// Mean per-step evaluation reward of the last training iterations.
+    pub train_eval_reward_per_step: f32,
+}
+
+/// Deterministic evaluation of a policy in `mode`: (mean return, mean length,
+/// mean final goal distance).
+pub fn evaluate_policy(
+    env: &mut dyn Env,
+    policy: &mut GaussianPolicy,
+    mode: usize,
+    episodes: usize,
+    seed: u64,
+) -> (f64, f64, Option<f64>) {
+    let spec = env.spec().clone();
+    let mut obs = vec![0.0; spec.obs_dim];
+    let mut next = vec![0.0; spec.obs_dim];
+    let (mut u, mut a, mut lp) = (vec![0.0; spec.act_dim], vec![0.0; spec.act_dim], [0.0]);
+    let mut rng = seeded(seed);
+    let (mut ret, mut len, mut dist, mut have_dist) = (0.0, 0.0, 0.0, true);
+    for e in 0..episodes {
+        env.reset(child_seed(seed, e as u64), Some(mode), &mut obs);
+        loop {
+            policy.act(&obs, 1, true, &mut rng, &mut u, &mut a, &mut lp);
+            let r = env.step(&a, &mut next);
+            ret += f64::from(r.eval_reward);
+            len += 1.0;
+            std::mem::swap(&mut obs, &mut next);
+            if r.done() {
+                break;
+            }
+        }
+        match env.goal_distance() {
+            Some(d) => dist += d,
+            None => have_dist = false,
+        }
+    }
+    let n = episodes.max(1) as f64;
+    (ret / n, len / n, have_dist.then_some(dist / n))
+}
+
+/// Trains the expert of `mode`, evaluates it and writes its two files into
+/// `dir` (refusing to overwrite them unless `force`).
+pub fn train_expert(
+    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
+    mode: usize,
+    config: &ExpertConfig,
+    seed: u64,
+    dir: &Path,
+    force: bool,
+    on_iter: &mut dyn FnMut(&TaskRewardProgress),
+) -> Result<ExpertRecord> {
+    let (weights, record) = expert_paths(dir, mode);
+    for p in [&weights, &record] {
+        if p.exists() && !force {
+            return Err(Error::Exists(p.clone()));
+        }
+    }
+    if !(config.reward_scale > 0.0) || config.eval_episodes == 0 {
+        return Err(Error::config(
+            "expert",
+            "reward_scale must be positive and eval_episodes at least 1",
+        ));
+    }
+    let t = Instant::now();
+    let iterations = config
+        .total_env_steps
+        .div_ceil(config.ppo.batch_size())
+        .max(1);
+    let mut recent = Vec::new();
+    let mut ppo = train_on_task_reward(
+        make_env,
+        mode,
+        config.ppo.clone(),
+        iterations,
+        seed,
+        config.reward_scale,
+        &mut |p| {
+            recent.push(p.mean_eval_reward);
+            on_iter(p);
+        },
+    )?;
+    let train_seconds = t.elapsed().as_secs_f64();
+    let mut env = make_env()?;
+    let (eval_return, eval_length, dist) = evaluate_policy(
+        env.as_mut(),
+        &mut ppo.policy,
+        mode,
+        config.eval_episodes,
+        child_seed(seed, 77),
+    );
+    let tail = &recent[recent.len().saturating_sub(5)..];
+    let rec = ExpertRecord {
+        env: env.spec().clone(),
+        mode,
+        policy: config.ppo.policy.clone(),
+        config: config.clone(),
+        seed,
+        train_seconds,
+        eval_return,
+        eval_length,
+        eval_final_goal_distance: dist,
+        train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
+    };
+    save(dir, &ppo, &rec)?;
+    Ok(rec)
+}
+
+fn save(dir: &Path, ppo: &Ppo, rec: &ExpertRecord) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let (weights, record) = expert_paths(dir, rec.mode);
+    let mut store = TensorStore::default();
+    ppo.save_into(&mut store);
+    store.save(&weights)?;
+    let json = serde_json::to_string_pretty(rec).expect("record serialises");
+    std::fs::write(&record, json).map_err(|e| Error::io(&record, e))
+}
+
+/// `(DIR/mode-K.safetensors, DIR/mode-K.json)`.
+pub fn expert_paths(dir: &Path, mode: usize) -> (PathBuf, PathBuf) {
+    (
+        dir.join(format!("mode-{mode}.safetensors")),
+        dir.join(format!("mode-{mode}.json")),
+    )
+}
+
+/// Reads one expert's record.
+pub fn read_record(dir: &Path, mode: usize) -> Result<ExpertRecord> {
+    let (_, path) = expert_paths(dir, mode);
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::format(&path, e.to_string()))
+}
+
+/// The stored experts of every mode of an env, acting with exploration noise.
+pub struct PolicyExpert {
+    policies: Vec<GaussianPolicy>,
+    /// Standard deviation of the Gaussian noise added to `tanh(mean)`.
+    pub noise_std: f32,
+    cache: MlpCache,
+}
+
+impl PolicyExpert {
+    /// Loads `DIR/mode-K.*` for every mode of `spec`, refusing experts of
+    /// another env, other parameters or other sizes.
+    pub fn load(dir: &Path, spec: &EnvSpec, noise_std: f32) -> Result<PolicyExpert> {
+        let mut policies = Vec::with_capacity(spec.num_modes);
+        for mode in 0..spec.num_modes {
+            let rec = read_record(dir, mode)?;
+            let (weights, path) = expert_paths(dir, mode);
+            if rec.env.id != spec.id || rec.env.params != spec.params || rec.mode != mode {
+                return Err(Error::EnvMismatch {
+                    path,
+                    expected: format!("{} mode {mode} with params {}", spec.id, spec.params),
+                    found: format!(
+                        "{} mode {} with params {}",
+                        rec.env.id, rec.mode, rec.env.params
+                    ),
+                });
+            }
+            let mut p =
+                GaussianPolicy::new(spec.obs_dim, spec.act_dim, &rec.policy, &mut seeded(0))?;
+            p.load_from(&TensorStore::load(&weights)?)?;
+            policies.push(p);
+        }
+        Ok(PolicyExpert {
+            policies,
+            noise_std,
+            cache: MlpCache::default(),
+        })
+    }
+}
+
+impl Expert for PolicyExpert {
+    fn act(&mut self, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]) {
+        let p = &self.policies[mode];
+        // [1, obs] -> [1, act]
+        let mean = p.net.forward(obs, 1, &mut self.cache);
+        for (a, m) in action.iter_mut().zip(mean) {
+            *a = (crate::nn::fast_tanh(*m) + self.noise_std * normal(rng)).clamp(-1.0, 1.0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::make;
+
+    #[test]
+    fn an_expert_round_trips_and_refuses_another_env() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = ExpertConfig::default();
+        cfg.ppo.n_envs = 4;
+        cfg.ppo.n_steps = 60;
+        cfg.total_env_steps = 240 * 3;
+        cfg.eval_episodes = 2;
+        let spec = make("trajectory2d", None).unwrap().spec().clone();
+        let mk = || make("trajectory2d", None);
+        for m in 0..spec.num_modes {
+            let rec = train_expert(&mk, m, &cfg, 1, dir.path(), false, &mut |_| {}).unwrap();
+            assert_eq!(rec.mode, m);
+            assert!(rec.eval_length == 60.0 && rec.eval_return.is_finite());
+        }
+        // A second training into the same folder is refused.
+        let err = train_expert(&mk, 0, &cfg, 1, dir.path(), false, &mut |_| {}).unwrap_err();
+        assert!(matches!(err, Error::Exists(_)), "{err}");
+        // Loaded experts act; noise-free they reproduce the trained mean.
+        let mut ex = PolicyExpert::load(dir.path(), &spec, 0.0).unwrap();
+        let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+        let obs = [0.1; 10];
+        ex.act(&obs, 1, &mut seeded(0), &mut a);
+        ex.act(&obs, 1, &mut seeded(9), &mut b);
+        assert_eq!(a, b);
+        // Other env parameters: refused.
+        let other = make("trajectory2d", Some(&serde_json::json!({"max_steps": 61}))).unwrap();
+        let err = PolicyExpert::load(dir.path(), other.spec(), 0.1)
+            .err()
+            .unwrap();
+        assert!(err.to_string().contains("made for env"), "{err}");
+    }
+}
