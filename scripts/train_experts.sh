@@ -14,7 +14,7 @@ for env in "${envs[@]}"; do
     reacher6) modes=6; steps=300000; extra=() ;;
     pusher6) modes=6; steps=1000000; extra=() ;;
     walker2d) modes=3; steps=1000000; extra=() ;;
-    humanoid) modes=3; steps=3000000; extra=(--set reward_scale=0.1) ;;
+    humanoid) modes=3; steps=3000000; extra=(--set reward_scale=0.1 --set normalize_obs=true) ;;
     *) echo "unknown env $env" >&2; exit 2 ;;
   esac
   steps=${STEPS:-$steps}

@@ -14,6 +14,7 @@ pub mod error;
 pub mod experiment;
 pub mod metrics;
 pub mod nn;
+pub mod par;
 pub mod rl;
 pub mod rng;
 

@@ -35,6 +35,10 @@ pub struct Args {
     /// Overwrite an existing output file.
     #[arg(long)]
     pub force: bool,
+    /// Also train the evaluation's behaviour classifier on the new file and
+    /// report its held-out accuracy.
+    #[arg(long)]
+    pub classifier: bool,
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
@@ -77,5 +81,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         set.counts(Split::Labeled),
         set.counts(Split::HeldBack),
     ));
+    if a.classifier {
+        super::train_classifier(&set, &Default::default(), ui)?;
+    }
     Ok(())
 }

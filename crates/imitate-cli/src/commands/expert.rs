@@ -30,6 +30,19 @@ pub struct Args {
     /// Overwrite this mode's existing expert.
     #[arg(long)]
     pub force: bool,
+    /// Do not train: evaluate the stored expert of --mode (deterministic, 20 episodes).
+    #[arg(long)]
+    pub eval_only: bool,
+}
+
+fn describe(goal: Option<f64>, pos: Option<[f64; 2]>) -> String {
+    let dist = goal
+        .map(|d| format!(", final goal distance {d:.4}"))
+        .unwrap_or_default();
+    let pos = pos
+        .map(|p| format!(", final position ({:.2}, {:.2})", p[0], p[1]))
+        .unwrap_or_default();
+    dist + &pos
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
@@ -42,6 +55,20 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| crate::envs::default_expert_dir(&a.env.env));
+    if a.eval_only {
+        let mut env = make()?;
+        let ev = imitate::rl::expert::evaluate_stored(&dir, env.as_mut(), a.mode, 20, a.seed)?;
+        ui.info(format!(
+            "{} mode {} ({}): return {:.2} over {:.0} steps{} (deterministic, 20 episodes)",
+            a.env.env,
+            a.mode,
+            dir.display(),
+            ev.ret,
+            ev.len,
+            describe(ev.goal_distance, ev.position)
+        ));
+        return Ok(());
+    }
     let iters = cfg.total_env_steps.div_ceil(cfg.ppo.batch_size()).max(1);
     let pb = ui.bar(iters as u64, "expert");
     let rec = train_expert(&*make, a.mode, &cfg, a.seed, &dir, a.force, &mut |p| {
@@ -53,16 +80,13 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         ));
     })?;
     pb.finish_and_clear();
-    let dist = rec
-        .eval_final_goal_distance
-        .map(|d| format!(", final goal distance {d:.4}"))
-        .unwrap_or_default();
     ui.info(format!(
-        "{} mode {}: return {:.2} over {:.0} steps{dist} (deterministic, {} episodes); trained {} steps in {:.1}s -> {}",
+        "{} mode {}: return {:.2} over {:.0} steps{} (deterministic, {} episodes); trained {} steps in {:.1}s -> {}",
         a.env.env,
         a.mode,
         rec.eval_return,
         rec.eval_length,
+        describe(rec.eval_final_goal_distance, rec.eval_final_position),
         cfg.eval_episodes,
         cfg.total_env_steps,
         rec.train_seconds,

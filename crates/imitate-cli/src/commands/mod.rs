@@ -23,6 +23,25 @@ pub fn list() -> Result<()> {
     Ok(())
 }
 
+/// Trains the evaluation's behaviour classifier on `demos` and reports its
+/// held-out accuracy and the NMI / ENT it gives the held-out expert data.
+pub fn train_classifier(
+    demos: &imitate::data::DemoSet,
+    cfg: &imitate::metrics::ClassifierConfig,
+    ui: &crate::ui::Ui,
+) -> Result<imitate::metrics::BehaviourClassifier> {
+    let t = std::time::Instant::now();
+    let c = imitate::metrics::BehaviourClassifier::train(demos, cfg, &mut |_, _| {})?;
+    ui.info(format!(
+        "behaviour classifier: held-out accuracy {:.4}; on held-out expert data NMI {:.3} ENT {:.3} (the metrics' ceiling) ({:.1}s)",
+        c.heldout_accuracy,
+        imitate::metrics::nmi(&c.heldout_confusion),
+        imitate::metrics::ent(&c.heldout_confusion),
+        t.elapsed().as_secs_f64()
+    ));
+    Ok(c)
+}
+
 /// Parses `key=value` env parameters into a JSON table (values as JSON, else strings).
 pub fn env_params(kv: &[String]) -> Result<serde_json::Map<String, serde_json::Value>> {
     let mut m = serde_json::Map::new();

@@ -6,7 +6,6 @@ use anyhow::{Context, Result};
 use imitate::algos::{train, TrainConfig, METHODS};
 use imitate::data::{build::build_demo_set, DemoConfig, DemoSet};
 use imitate::experiment::RunDir;
-use imitate::metrics::BehaviourClassifier;
 
 use crate::ui::Ui;
 
@@ -127,16 +126,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let mut clf = if a.no_eval {
         None
     } else {
-        let t = std::time::Instant::now();
-        let c = BehaviourClassifier::train(&demos, &cfg.classifier, &mut |_, _| {})?;
+        let c = super::train_classifier(&demos, &cfg.classifier, ui)?;
         c.save(&run.checkpoint("classifier"))?;
-        ui.info(format!(
-            "behaviour classifier: held-out accuracy {:.4}; on held-out expert data NMI {:.3} ENT {:.3} (the metrics' ceiling) ({:.1}s)",
-            c.heldout_accuracy,
-            imitate::metrics::nmi(&c.heldout_confusion),
-            imitate::metrics::ent(&c.heldout_confusion),
-            t.elapsed().as_secs_f64()
-        ));
         Some(c)
     };
     let bc = cfg.method.trainer == imitate::algos::Trainer::BehaviourCloning;

@@ -270,11 +270,11 @@ impl SplitPass {
         if self.ranges.len() <= 1 {
             disc.forward(x, n, &mut self.parts[0]);
         } else {
-            std::thread::scope(|sc| {
+            crate::par::scope(self.ranges.len(), |sc| {
                 for (p, r) in self.parts.iter_mut().zip(&self.ranges) {
                     let xs = &x[r.start * w..r.end * w];
                     let len = r.len();
-                    sc.spawn(move || disc.forward(xs, len, p));
+                    sc.spawn(move |_| disc.forward(xs, len, p));
                 }
             });
         }
@@ -306,7 +306,7 @@ impl SplitPass {
         if self.grads.len() != self.parts.len() {
             self.grads = vec![disc.zero_grads(); self.parts.len()];
         }
-        std::thread::scope(|sc| {
+        crate::par::scope(self.parts.len(), |sc| {
             for ((p, r), g) in self
                 .parts
                 .iter_mut()
@@ -316,7 +316,7 @@ impl SplitPass {
                 let dd = dd.map(|v| &v[r.clone()]);
                 let dqc = dqc.map(|v| &v[r.start * k..r.end * k]);
                 let dqe = dqe.map(|v| &v[r.start * e..r.end * e]);
-                sc.spawn(move || {
+                sc.spawn(move |_| {
                     g.zero();
                     disc.backward(p, dd, dqc, dqe, g);
                 });

@@ -131,7 +131,7 @@ impl VecEnv {
                 &self.reset_modes,
             );
         } else {
-            std::thread::scope(|s| {
+            crate::par::scope(self.threads, |s| {
                 let parts = self
                     .envs
                     .chunks_mut(chunk)
@@ -144,7 +144,7 @@ impl VecEnv {
                     .enumerate();
                 for (ci, ((((((e, o), f), fp), r), ep), m)) in parts {
                     let work = &work;
-                    s.spawn(move || work(ci * chunk, e, o, f, fp, r, ep, m));
+                    s.spawn(move |_| work(ci * chunk, e, o, f, fp, r, ep, m));
                 }
             });
         }

@@ -33,7 +33,8 @@ pub fn ent(counts: &[Vec<f64>]) -> f64 {
             v.iter().sum::<f64>() / v.len() as f64
         }
     };
-    0.5 * (mean(&rows) + mean(&cols))
+    // `+ 0.0` turns the -0.0 of all-zero entropies into 0.
+    0.5 * (mean(&rows) + mean(&cols)) + 0.0
 }
 
 /// NMI between codes and classified modes, normalised by the arithmetic mean of

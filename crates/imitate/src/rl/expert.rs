@@ -12,6 +12,9 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use std::sync::{Arc, Mutex};
+
+use super::normalize::{NormalizedEnv, ObsNormalizer};
 use super::policy::{GaussianPolicy, PolicyConfig};
 use super::ppo::{Ppo, PpoConfig};
 use super::sanity::{train_on_task_reward, TaskRewardProgress};
@@ -35,6 +38,9 @@ pub struct ExpertConfig {
     /// Multiplier of the reward PPO sees (value targets of locomotion returns
     /// are in the hundreds otherwise).
     pub reward_scale: f32,
+    /// Normalise observations by running statistics (frozen and stored with
+    /// the expert); needed where observation scales differ widely (Humanoid).
+    pub normalize_obs: bool,
 }
 
 impl Default for ExpertConfig {
@@ -59,6 +65,7 @@ impl Default for ExpertConfig {
             total_env_steps: 500_000,
             eval_episodes: 20,
             reward_scale: 1.0,
+            normalize_obs: false,
         }
     }
 }
@@ -84,29 +91,55 @@ pub struct ExpertRecord {
     pub eval_length: f64,
     /// Deterministic evaluation: mean final distance to the goal, where the env has one.
     pub eval_final_goal_distance: Option<f64>,
+    /// Deterministic evaluation: mean final [`Env::position`] (Walker2d: torso
+    /// x and height; Humanoid: x, y), where the env has one.
+    #[serde(default)]
+    pub eval_final_position: Option<[f64; 2]>,
+    /// The frozen observation normaliser the policy expects, if it was trained with one.
+    #[serde(default)]
+    pub obs_norm: Option<ObsNormalizer>,
     /// Mean per-step evaluation reward of the last training iterations.
     pub train_eval_reward_per_step: f32,
 }
 
-/// Deterministic evaluation of a policy in `mode`: (mean return, mean length,
-/// mean final goal distance).
+/// What [`evaluate_policy`] measures (means over episodes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PolicyEval {
+    /// Return of the mode's evaluation reward.
+    pub ret: f64,
+    /// Episode length.
+    pub len: f64,
+    /// Final goal distance, where the env has goals.
+    pub goal_distance: Option<f64>,
+    /// Final position, where the env has one.
+    pub position: Option<[f64; 2]>,
+}
+
+/// Deterministic evaluation of a policy in `mode` (its inputs normalised by
+/// `norm` if given).
 pub fn evaluate_policy(
     env: &mut dyn Env,
     policy: &mut GaussianPolicy,
+    norm: Option<&ObsNormalizer>,
     mode: usize,
     episodes: usize,
     seed: u64,
-) -> (f64, f64, Option<f64>) {
+) -> PolicyEval {
     let spec = env.spec().clone();
     let mut obs = vec![0.0; spec.obs_dim];
     let mut next = vec![0.0; spec.obs_dim];
     let (mut u, mut a, mut lp) = (vec![0.0; spec.act_dim], vec![0.0; spec.act_dim], [0.0]);
     let mut rng = seeded(seed);
     let (mut ret, mut len, mut dist, mut have_dist) = (0.0, 0.0, 0.0, true);
+    let mut pos = Some([0.0f64; 2]);
     for e in 0..episodes {
         env.reset(child_seed(seed, e as u64), Some(mode), &mut obs);
         loop {
-            policy.act(&obs, 1, true, &mut rng, &mut u, &mut a, &mut lp);
+            let mut x = obs.clone();
+            if let Some(n) = norm {
+                n.apply(&mut x);
+            }
+            policy.act(&x, 1, true, &mut rng, &mut u, &mut a, &mut lp);
             let r = env.step(&a, &mut next);
             ret += f64::from(r.eval_reward);
             len += 1.0;
@@ -119,9 +152,18 @@ pub fn evaluate_policy(
             Some(d) => dist += d,
             None => have_dist = false,
         }
+        pos = match (pos, env.position()) {
+            (Some(p), Some(q)) => Some([p[0] + f64::from(q[0]), p[1] + f64::from(q[1])]),
+            _ => None,
+        };
     }
     let n = episodes.max(1) as f64;
-    (ret / n, len / n, have_dist.then_some(dist / n))
+    PolicyEval {
+        ret: ret / n,
+        len: len / n,
+        goal_distance: have_dist.then_some(dist / n),
+        position: pos.map(|p| [p[0] / n, p[1] / n]),
+    }
 }
 
 /// Trains the expert of `mode`, evaluates it and writes its two files into
@@ -148,13 +190,24 @@ pub fn train_expert(
         ));
     }
     let t = Instant::now();
+    let obs_dim = make_env()?.spec().obs_dim;
+    let norm = config
+        .normalize_obs
+        .then(|| Arc::new(Mutex::new(ObsNormalizer::new(obs_dim, 10.0))));
+    let learning_env = || -> Result<Box<dyn Env>> {
+        let env = make_env()?;
+        Ok(match &norm {
+            Some(n) => Box::new(NormalizedEnv::new(env, n.clone(), true)),
+            None => env,
+        })
+    };
     let iterations = config
         .total_env_steps
         .div_ceil(config.ppo.batch_size())
         .max(1);
     let mut recent = Vec::new();
     let mut ppo = train_on_task_reward(
-        make_env,
+        &learning_env,
         mode,
         config.ppo.clone(),
         iterations,
@@ -166,10 +219,12 @@ pub fn train_expert(
         },
     )?;
     let train_seconds = t.elapsed().as_secs_f64();
+    let norm = norm.map(|n| n.lock().expect("normaliser lock").clone());
     let mut env = make_env()?;
-    let (eval_return, eval_length, dist) = evaluate_policy(
+    let ev = evaluate_policy(
         env.as_mut(),
         &mut ppo.policy,
+        norm.as_ref(),
         mode,
         config.eval_episodes,
         child_seed(seed, 77),
@@ -182,9 +237,11 @@ pub fn train_expert(
         config: config.clone(),
         seed,
         train_seconds,
-        eval_return,
-        eval_length,
-        eval_final_goal_distance: dist,
+        eval_return: ev.ret,
+        eval_length: ev.len,
+        eval_final_goal_distance: ev.goal_distance,
+        eval_final_position: ev.position,
+        obs_norm: norm,
         train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
     };
     save(dir, &ppo, &rec)?;
@@ -216,9 +273,62 @@ pub fn read_record(dir: &Path, mode: usize) -> Result<ExpertRecord> {
     serde_json::from_str(&text).map_err(|e| Error::format(&path, e.to_string()))
 }
 
+/// Re-evaluates the stored expert of `mode` (deterministic, `episodes`
+/// episodes), refusing an expert of another env.
+pub fn evaluate_stored(
+    dir: &Path,
+    env: &mut dyn Env,
+    mode: usize,
+    episodes: usize,
+    seed: u64,
+) -> Result<PolicyEval> {
+    let spec = env.spec().clone();
+    let (mut p, norm) = load_policy(dir, &spec, mode)?;
+    Ok(evaluate_policy(
+        env,
+        &mut p,
+        norm.as_ref(),
+        mode,
+        episodes,
+        seed,
+    ))
+}
+
+/// Loads the policy of `DIR/mode-K.*`, checking that it was made for `spec`.
+fn load_policy(
+    dir: &Path,
+    spec: &EnvSpec,
+    mode: usize,
+) -> Result<(GaussianPolicy, Option<ObsNormalizer>)> {
+    let rec = read_record(dir, mode)?;
+    let (weights, path) = expert_paths(dir, mode);
+    if rec.env.id != spec.id || rec.env.params != spec.params || rec.mode != mode {
+        return Err(Error::EnvMismatch {
+            path,
+            expected: format!("{} mode {mode} with params {}", spec.id, spec.params),
+            found: format!(
+                "{} mode {} with params {}",
+                rec.env.id, rec.mode, rec.env.params
+            ),
+        });
+    }
+    let mut p = GaussianPolicy::new(spec.obs_dim, spec.act_dim, &rec.policy, &mut seeded(0))?;
+    p.load_from(&TensorStore::load(&weights)?)?;
+    if let Some(n) = &rec.obs_norm {
+        if n.mean.len() != spec.obs_dim || n.var.len() != spec.obs_dim {
+            return Err(Error::format(
+                &path,
+                "observation normaliser of the wrong width",
+            ));
+        }
+    }
+    Ok((p, rec.obs_norm))
+}
+
 /// The stored experts of every mode of an env, acting with exploration noise.
 pub struct PolicyExpert {
-    policies: Vec<GaussianPolicy>,
+    policies: Vec<(GaussianPolicy, Option<ObsNormalizer>)>,
+    input: Vec<f32>,
     /// Standard deviation of the Gaussian noise added to `tanh(mean)`.
     pub noise_std: f32,
     cache: MlpCache,
@@ -228,27 +338,12 @@ impl PolicyExpert {
     /// Loads `DIR/mode-K.*` for every mode of `spec`, refusing experts of
     /// another env, other parameters or other sizes.
     pub fn load(dir: &Path, spec: &EnvSpec, noise_std: f32) -> Result<PolicyExpert> {
-        let mut policies = Vec::with_capacity(spec.num_modes);
-        for mode in 0..spec.num_modes {
-            let rec = read_record(dir, mode)?;
-            let (weights, path) = expert_paths(dir, mode);
-            if rec.env.id != spec.id || rec.env.params != spec.params || rec.mode != mode {
-                return Err(Error::EnvMismatch {
-                    path,
-                    expected: format!("{} mode {mode} with params {}", spec.id, spec.params),
-                    found: format!(
-                        "{} mode {} with params {}",
-                        rec.env.id, rec.mode, rec.env.params
-                    ),
-                });
-            }
-            let mut p =
-                GaussianPolicy::new(spec.obs_dim, spec.act_dim, &rec.policy, &mut seeded(0))?;
-            p.load_from(&TensorStore::load(&weights)?)?;
-            policies.push(p);
-        }
+        let policies = (0..spec.num_modes)
+            .map(|mode| load_policy(dir, spec, mode))
+            .collect::<Result<Vec<_>>>()?;
         Ok(PolicyExpert {
             policies,
+            input: Vec::new(),
             noise_std,
             cache: MlpCache::default(),
         })
@@ -257,9 +352,14 @@ impl PolicyExpert {
 
 impl Expert for PolicyExpert {
     fn act(&mut self, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]) {
-        let p = &self.policies[mode];
+        let (p, norm) = &self.policies[mode];
+        self.input.clear();
+        self.input.extend_from_slice(obs);
+        if let Some(n) = norm {
+            n.apply(&mut self.input);
+        }
         // [1, obs] -> [1, act]
-        let mean = p.net.forward(obs, 1, &mut self.cache);
+        let mean = p.net.forward(&self.input, 1, &mut self.cache);
         for (a, m) in action.iter_mut().zip(mean) {
             *a = (crate::nn::fast_tanh(*m) + self.noise_std * normal(rng)).clamp(-1.0, 1.0);
         }
@@ -302,5 +402,29 @@ mod tests {
             .err()
             .unwrap();
         assert!(err.to_string().contains("made for env"), "{err}");
+    }
+
+    #[test]
+    fn a_normalised_expert_stores_its_statistics_and_replays_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = ExpertConfig::default();
+        cfg.ppo.n_envs = 4;
+        cfg.ppo.n_steps = 60;
+        cfg.total_env_steps = 480;
+        cfg.eval_episodes = 1;
+        cfg.normalize_obs = true;
+        let mk = || make("trajectory2d", Some(&serde_json::json!({"num_modes": 1})));
+        let rec = train_expert(&mk, 0, &cfg, 3, dir.path(), false, &mut |_| {}).unwrap();
+        let n = rec.obs_norm.clone().unwrap();
+        // Every training observation counted (two iterations of 4 × 60 steps, plus resets).
+        assert!(n.count >= 480.0, "{}", n.count);
+        let back = read_record(dir.path(), 0).unwrap();
+        assert_eq!(back.obs_norm, rec.obs_norm);
+        let mut env = mk().unwrap();
+        let ev = evaluate_stored(dir.path(), env.as_mut(), 0, 1, 77).unwrap();
+        assert_eq!(
+            ev.ret, rec.eval_return,
+            "same normalised inputs, same deterministic return"
+        );
     }
 }

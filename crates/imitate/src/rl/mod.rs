@@ -2,6 +2,7 @@
 //! codes, and PPO with GAE.
 
 pub mod expert;
+pub mod normalize;
 pub mod policy;
 pub mod ppo;
 pub mod rollout;
