@@ -132,3 +132,37 @@ fn bad_input_gives_clear_errors() {
     let (ok, log) = imitate(d, &["train", "--demos", "two.npz", "--out", "r4"]);
     assert!(!ok && log.contains("made for env"), "{log}");
 }
+
+/// MuJoCo end to end on a tiny budget: train one Reacher expert per mode
+/// (two targets), build demonstrations from them, train on them.
+#[test]
+fn mujoco_experts_demos_and_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let env = ["--env", "reacher6", "--env-param", "num_modes=2"];
+    for mode in ["0", "1"] {
+        let mut args = vec!["expert", "--mode", mode, "--env-steps", "4096"];
+        args.extend_from_slice(&env);
+        args.extend_from_slice(&["--set", "ppo.n_envs=4", "--set", "ppo.n_steps=256"]);
+        let (ok, out) = imitate(d, &args);
+        assert!(ok, "{out}");
+        assert!(out.contains("final goal distance"), "{out}");
+    }
+    assert!(d.join("experts/reacher6/mode-1.safetensors").is_file());
+    // A second training of a stored mode is refused without --force.
+    let (ok, out) = imitate(d, &["expert", "--mode", "0", "--env", "reacher6", "--env-param", "num_modes=2"]);
+    assert!(!ok && out.contains("--force"), "{out}");
+    // Experts of other env parameters are refused by name.
+    let (ok, out) = imitate(d, &["demos", "--env", "reacher6", "--env-param", "num_modes=3"]);
+    assert!(!ok && out.contains("experts/reacher6"), "{out}");
+    let mut args = vec!["demos", "--per-mode", "500", "--label-fraction", "0.1", "--out", "r.npz"];
+    args.extend_from_slice(&env);
+    let (ok, out) = imitate(d, &args);
+    assert!(ok, "{out}");
+    let mut args = vec!["train", "--algo", "ess-infogail", "--demos", "r.npz", "--out", "run"];
+    args.extend_from_slice(&env);
+    args.extend_from_slice(TINY);
+    let (ok, out) = imitate(d, &args);
+    assert!(ok, "{out}");
+    assert!(d.join("run/summary.json").is_file());
+}
