@@ -47,14 +47,15 @@ fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("drawing failed: {e}")
 }
 
-/// Polylines `(code, points)` split at episode ends, from time-major rows.
+/// Polylines `(code, points)` split at episode ends, from time-major rows
+/// (positions after each step; the reset position is not in the rollout).
 type Paths = Vec<(usize, Vec<(f64, f64)>)>;
 
 fn paths_of(ro: &imitate::rl::Rollout, code: usize) -> Paths {
     let n = ro.n_envs;
     let mut out = Vec::new();
     for i in 0..n {
-        let mut cur = vec![(0.0, 0.0)];
+        let mut cur = Vec::new();
         for t in 0..ro.n_steps {
             let r = t * n + i;
             let (x, y) = (ro.positions[2 * r] as f64, ro.positions[2 * r + 1] as f64);
@@ -62,7 +63,7 @@ fn paths_of(ro: &imitate::rl::Rollout, code: usize) -> Paths {
                 cur.push((x, y));
             }
             if ro.episode_end[r] {
-                out.push((code, std::mem::replace(&mut cur, vec![(0.0, 0.0)])));
+                out.push((code, std::mem::take(&mut cur)));
             }
         }
         if cur.len() > 1 {
@@ -90,7 +91,8 @@ fn expert_paths(
     for k in 0..spec.num_modes {
         for e in 0..episodes {
             env.reset(e as u64, Some(k), &mut obs);
-            let mut pts = vec![(0.0, 0.0)];
+            let p0 = env.position().unwrap();
+            let mut pts = vec![(p0[0] as f64, p0[1] as f64)];
             loop {
                 ex.act(&obs, k, &mut rng, &mut act);
                 let r = env.step(&act, &mut obs);
