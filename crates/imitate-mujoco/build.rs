@@ -26,7 +26,7 @@ fn main() {
     println!("cargo::rerun-if-changed={}", lib.display());
     if !lib.is_file() && dir.join("libmujoco.so").is_file() && is_linker_script(&dir) {
         if let Err(e) = fetch(&dir) {
-            fail(&format!("{e}"));
+            fail(&e);
         }
     }
     // The binaries and tests of this package find the library at run time

@@ -181,7 +181,7 @@ impl MultiGoalEnv {
         let gym = GymEnv::new(kind)?;
         let (num_modes, max_steps, params, obs_dim) = match &task {
             Task::Reacher(c) => {
-                if c.num_modes < 1 || c.max_steps < 1 || !(c.target_radius > 0.0) {
+                if c.num_modes < 1 || c.max_steps < 1 || c.target_radius.is_nan() || c.target_radius <= 0.0 {
                     return Err(Error::config(
                         "env.params",
                         "reacher6 needs num_modes ≥ 1, max_steps ≥ 1, target_radius > 0",
@@ -199,7 +199,7 @@ impl MultiGoalEnv {
                 (c.goals.len(), c.max_steps, serde_json::to_value(c), 20)
             }
             Task::Locomotion(c) => {
-                if c.max_steps < 1 || !(c.reset_noise >= 0.0) {
+                if c.max_steps < 1 || c.reset_noise.is_nan() || c.reset_noise < 0.0 {
                     return Err(Error::config(
                         "env.params",
                         "max_steps ≥ 1 and reset_noise ≥ 0 required",

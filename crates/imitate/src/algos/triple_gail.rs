@@ -5,8 +5,8 @@
 //! Objective (the survey slides' Algorithm 1, in this crate's convention
 //! where `D` is the probability of "expert"):
 //!
-//! - `D` maximises `E_E[log D(s,a,c)] + ω E_π[log(1 − D(s,a,c))]
-//!   + (1 − ω) E_{(s,a)~E, c~C}[log(1 − D(s,a,c))]`: real triples are
+//! - `D` maximises `E_E[log D(s,a,c)] + ω E_π[log(1 − D(s,a,c))] +
+//!   (1 − ω) E_{(s,a)~E, c~C}[log(1 − D(s,a,c))]`: real triples are
 //!   labeled expert pairs; fake ones are the policy's pairs with their code
 //!   and unlabeled expert pairs with a label the selector picked.
 //! - `C` minimises `(1 − ω) E_{(s,a)~E, c~C}[log(1 − D(s,a,c))] + λ_E R_E +
@@ -169,7 +169,9 @@ pub fn selector_step(
             .count() as f32
             / y.len().max(1) as f32
     };
-    let parts: [(&[f32], Option<&[usize]>, f32); 3] = [
+    // (pairs, labels or None for the adversarial term, weight)
+    type Part<'a> = (&'a [f32], Option<&'a [usize]>, f32);
+    let parts: [Part; 3] = [
         (u, None, 1.0 - cfg.omega),
         (lab, Some(lab_y), cfg.labeled_coef),
         (pi, Some(pi_y), cfg.generated_coef),

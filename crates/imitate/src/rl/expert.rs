@@ -183,7 +183,7 @@ pub fn train_expert(
             return Err(Error::Exists(p.clone()));
         }
     }
-    if !(config.reward_scale > 0.0) || config.eval_episodes == 0 {
+    if config.reward_scale.is_nan() || config.reward_scale <= 0.0 || config.eval_episodes == 0 {
         return Err(Error::config(
             "expert",
             "reward_scale must be positive and eval_episodes at least 1",
