@@ -150,16 +150,46 @@ fn mujoco_experts_demos_and_training() {
     }
     assert!(d.join("experts/reacher6/mode-1.safetensors").is_file());
     // A second training of a stored mode is refused without --force.
-    let (ok, out) = imitate(d, &["expert", "--mode", "0", "--env", "reacher6", "--env-param", "num_modes=2"]);
+    let (ok, out) = imitate(
+        d,
+        &[
+            "expert",
+            "--mode",
+            "0",
+            "--env",
+            "reacher6",
+            "--env-param",
+            "num_modes=2",
+        ],
+    );
     assert!(!ok && out.contains("--force"), "{out}");
     // Experts of other env parameters are refused by name.
-    let (ok, out) = imitate(d, &["demos", "--env", "reacher6", "--env-param", "num_modes=3"]);
+    let (ok, out) = imitate(
+        d,
+        &["demos", "--env", "reacher6", "--env-param", "num_modes=3"],
+    );
     assert!(!ok && out.contains("experts/reacher6"), "{out}");
-    let mut args = vec!["demos", "--per-mode", "500", "--label-fraction", "0.1", "--out", "r.npz"];
+    let mut args = vec![
+        "demos",
+        "--per-mode",
+        "500",
+        "--label-fraction",
+        "0.1",
+        "--out",
+        "r.npz",
+    ];
     args.extend_from_slice(&env);
     let (ok, out) = imitate(d, &args);
     assert!(ok, "{out}");
-    let mut args = vec!["train", "--algo", "ess-infogail", "--demos", "r.npz", "--out", "run"];
+    let mut args = vec![
+        "train",
+        "--algo",
+        "ess-infogail",
+        "--demos",
+        "r.npz",
+        "--out",
+        "run",
+    ];
     args.extend_from_slice(&env);
     args.extend_from_slice(TINY);
     let (ok, out) = imitate(d, &args);

@@ -181,7 +181,11 @@ impl MultiGoalEnv {
         let gym = GymEnv::new(kind)?;
         let (num_modes, max_steps, params, obs_dim) = match &task {
             Task::Reacher(c) => {
-                if c.num_modes < 1 || c.max_steps < 1 || c.target_radius.is_nan() || c.target_radius <= 0.0 {
+                if c.num_modes < 1
+                    || c.max_steps < 1
+                    || c.target_radius.is_nan()
+                    || c.target_radius <= 0.0
+                {
                     return Err(Error::config(
                         "env.params",
                         "reacher6 needs num_modes ≥ 1, max_steps ≥ 1, target_radius > 0",
@@ -286,8 +290,8 @@ impl MultiGoalEnv {
 
     fn rewards(&self, s: &GymStep) -> (f64, f64) {
         match &self.task {
-            Task::Reacher(_) => (-s.ctrl_cost, s.reward),
-            Task::Pusher(_) => (-s.ctrl_cost, s.reward),
+            // gymnasium's reward is the goal's; without the goal only the control cost is left.
+            Task::Reacher(_) | Task::Pusher(_) => (-s.ctrl_cost, s.reward),
             Task::Locomotion(_) => {
                 let (w, bonus) = match self.gym.kind {
                     Kind::Humanoid => (1.25, 5.0),
