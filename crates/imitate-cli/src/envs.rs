@@ -49,8 +49,10 @@ pub fn default_expert_dir(env: &str) -> PathBuf {
 /// The demonstrator of an env: its scripted expert, or else the trained
 /// per-mode experts stored in `dir` (default `experts/ENV`).
 pub fn expert(spec: &EnvSpec, dir: Option<&Path>) -> Result<Box<dyn Expert>> {
-    if let Ok(e) = env::make_expert(spec) {
-        return Ok(e);
+    match env::make_expert(spec) {
+        Err(imitate::Error::UnknownEnv { .. }) => {}
+        // A scripted expert exists (or its parameters are wrong: say so).
+        r => return Ok(r?),
     }
     let dir = dir
         .map(Path::to_path_buf)

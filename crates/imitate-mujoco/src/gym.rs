@@ -179,8 +179,8 @@ impl GymEnv {
         mass.iter().zip(xipos).map(|(m, p)| m * p[0]).sum::<f64>() / total
     }
 
-    /// One env step with the raw `action`; appends nothing, writes the
-    /// gymnasium observation into `obs` (length [`Self::obs_dim`]).
+    /// One env step with the raw `action`; writes the gymnasium observation
+    /// into `obs` (length [`Self::obs_dim`]).
     pub fn step(&mut self, action: &[f64], obs: &mut [f64]) -> GymStep {
         let sq: f64 = action.iter().map(|a| a * a).sum();
         let before = match self.kind {

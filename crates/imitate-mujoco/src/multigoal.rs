@@ -19,13 +19,22 @@
 
 use std::f64::consts::PI;
 
-use imitate::env::{merge_json, Env, EnvSpec, StepResult};
+use imitate::env::{with_params, Env, EnvSpec, StepResult};
 use imitate::rng::{seeded, Rng};
 use imitate::{Error, Result};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
 use crate::gym::{GymEnv, GymStep, Kind};
+
+/// `U(-half, half)`, or 0 for a zero width.
+fn uniform(rng: &mut Rng, half: f64) -> f64 {
+    if half > 0.0 {
+        rng.gen_range(-half..half)
+    } else {
+        0.0
+    }
+}
 
 /// The env ids of this crate.
 pub const MUJOCO_ENVS: &[&str] = &["reacher6", "pusher6", "walker2d", "humanoid"];
@@ -140,31 +149,28 @@ pub struct MultiGoalEnv {
 
 /// Builds the MuJoCo env `name` with optional parameter overrides (JSON).
 pub fn make(name: &str, params: Option<&serde_json::Value>) -> Result<MultiGoalEnv> {
-    fn cfg<T: Serialize + serde::de::DeserializeOwned>(
-        base: T,
-        p: Option<&serde_json::Value>,
-    ) -> Result<T> {
-        match p {
-            Some(p) => merge_json(&base, p),
-            None => Ok(base),
-        }
-    }
     let (kind, task) = match name {
         "reacher6" => (
             Kind::Reacher,
-            Task::Reacher(cfg(ReacherConfig::default(), params)?),
+            Task::Reacher(with_params(ReacherConfig::default(), params)?),
         ),
         "pusher6" => (
             Kind::Pusher,
-            Task::Pusher(cfg(PusherConfig::default(), params)?),
+            Task::Pusher(with_params(PusherConfig::default(), params)?),
         ),
         "walker2d" => (
             Kind::Walker2d,
-            Task::Locomotion(cfg(LocomotionConfig::for_kind(Kind::Walker2d), params)?),
+            Task::Locomotion(with_params(
+                LocomotionConfig::for_kind(Kind::Walker2d),
+                params,
+            )?),
         ),
         "humanoid" => (
             Kind::Humanoid,
-            Task::Locomotion(cfg(LocomotionConfig::for_kind(Kind::Humanoid), params)?),
+            Task::Locomotion(with_params(
+                LocomotionConfig::for_kind(Kind::Humanoid),
+                params,
+            )?),
         ),
         other => {
             return Err(Error::UnknownEnv {
@@ -280,14 +286,6 @@ impl MultiGoalEnv {
         }
     }
 
-    fn uniform(&mut self, half: f64) -> f64 {
-        if half > 0.0 {
-            self.rng.gen_range(-half..half)
-        } else {
-            0.0
-        }
-    }
-
     fn rewards(&self, s: &GymStep) -> (f64, f64) {
         match &self.task {
             // gymnasium's reward is the goal's; without the goal only the control cost is left.
@@ -328,28 +326,29 @@ impl Env for MultiGoalEnv {
         let mut qpos = self.gym.init_qpos.clone();
         let mut qvel = self.gym.init_qvel.clone();
         let (nq, nv) = (qpos.len(), qvel.len());
-        match self.task.clone() {
+        let rng = &mut self.rng;
+        match &self.task {
             Task::Reacher(c) => {
-                qpos[0] = self.uniform(PI);
-                qpos[1] = self.uniform(PI / 2.0);
+                qpos[0] = uniform(rng, PI);
+                qpos[1] = uniform(rng, PI / 2.0);
                 qpos[2..4].copy_from_slice(&c.target(self.mode));
                 for v in &mut qvel[..2] {
-                    *v = self.uniform(0.005);
+                    *v = uniform(rng, 0.005);
                 }
             }
             Task::Pusher(c) => {
                 qpos[nq - 4..nq - 2].copy_from_slice(&c.cylinder);
                 qpos[nq - 2..].copy_from_slice(&c.goals[self.mode]);
                 for v in &mut qvel[..nv - 4] {
-                    *v = self.uniform(0.005);
+                    *v = uniform(rng, 0.005);
                 }
             }
             Task::Locomotion(c) => {
                 for q in qpos.iter_mut() {
-                    *q += self.uniform(c.reset_noise);
+                    *q += uniform(rng, c.reset_noise);
                 }
                 for v in qvel.iter_mut() {
-                    *v += self.uniform(c.reset_noise);
+                    *v += uniform(rng, c.reset_noise);
                 }
             }
         }

@@ -239,7 +239,7 @@ impl Discriminator {
     }
 }
 
-/// A forward pass split by rows over up to `threads` scoped threads, with
+/// A forward pass split by rows over up to `threads` pool workers, with
 /// the heads' outputs gathered in row order. The split is fixed by the row
 /// count, so results do not depend on scheduling.
 #[derive(Clone, Debug, Default)]

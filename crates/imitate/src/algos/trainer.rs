@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use super::discriminator::{DiscGrads, Discriminator, SplitPass};
 use super::latent::{LatentSpace, SkillPrior};
 use super::losses::{gumbel_softmax_backward, info_nce, rim_loss};
-use super::triple_gail::{pick_labels, selector_step, with_label, Selector};
+use super::triple_gail::{pick_labels, selector_step, Selector};
 use super::MethodConfig;
 use crate::data::{DemoSet, Split, Transitions};
 use crate::env::{Env, VecEnv};
@@ -354,16 +354,25 @@ fn pairs(
     cond: Option<(&[usize], usize)>,
 ) -> Vec<f32> {
     let n = obs.len() / d;
-    let k = cond.map_or(0, |c| c.1);
-    let mut x = Vec::with_capacity(n * (d + a + k));
+    let mut x = Vec::with_capacity(n * (d + a));
     for i in 0..n {
         x.extend_from_slice(&obs[i * d..(i + 1) * d]);
         x.extend_from_slice(&act[i * a..(i + 1) * a]);
-        if let Some((codes, k)) = cond {
-            x.extend((0..k).map(|j| if codes[i] == j { 1.0 } else { 0.0 }));
-        }
     }
-    x
+    match cond {
+        Some((codes, k)) => with_label(&x, d + a, codes, k),
+        None => x,
+    }
+}
+
+/// One-hot labels appended to `(s, a)` rows: `[n, w] -> [n, w + k]`.
+fn with_label(x: &[f32], w: usize, labels: &[usize], k: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(labels.len() * (w + k));
+    for (row, &c) in x.chunks_exact(w).zip(labels) {
+        out.extend_from_slice(row);
+        out.extend((0..k).map(|j| if j == c { 1.0 } else { 0.0 }));
+    }
+    out
 }
 
 fn sample_rows(

@@ -115,16 +115,6 @@ impl Selector {
     }
 }
 
-/// One-hot labels appended to `(s, a)` rows: `[n, w] -> [n, w + k]`.
-pub fn with_label(x: &[f32], w: usize, labels: &[usize], k: usize) -> Vec<f32> {
-    let mut out = Vec::with_capacity(labels.len() * (w + k));
-    for (row, &c) in x.chunks_exact(w).zip(labels) {
-        out.extend_from_slice(row);
-        out.extend((0..k).map(|j| if j == c { 1.0 } else { 0.0 }));
-    }
-    out
-}
-
 /// What one selector step reports.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct SelectorStep {

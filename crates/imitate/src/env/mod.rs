@@ -95,15 +95,12 @@ pub const CORE_ENVS: &[&str] = &["trajectory2d", "trajectory2d-code"];
 pub fn make(name: &str, params: Option<&serde_json::Value>) -> Result<Box<dyn Env>> {
     match name {
         "trajectory2d" | "trajectory2d-code" => {
-            let mut cfg = if name == "trajectory2d" {
+            let base = if name == "trajectory2d" {
                 Trajectory2dConfig::default()
             } else {
                 Trajectory2dConfig::code_variant()
             };
-            if let Some(p) = params {
-                cfg = merge_json(&cfg, p)?;
-            }
-            Ok(Box::new(Trajectory2d::new(cfg)?))
+            Ok(Box::new(Trajectory2d::new(with_params(base, params)?)?))
         }
         other => Err(Error::UnknownEnv {
             name: other.to_string(),
@@ -124,6 +121,17 @@ pub fn make_expert(spec: &EnvSpec) -> Result<Box<dyn Expert>> {
             name: other.to_string(),
             known: CORE_ENVS.join(", "),
         }),
+    }
+}
+
+/// `base`, or `base` with the fields of `params` overlaid (see [`merge_json`]).
+pub fn with_params<T: Serialize + serde::de::DeserializeOwned>(
+    base: T,
+    params: Option<&serde_json::Value>,
+) -> Result<T> {
+    match params {
+        Some(p) => merge_json(&base, p),
+        None => Ok(base),
     }
 }
 

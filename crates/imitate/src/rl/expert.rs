@@ -129,13 +129,14 @@ pub fn evaluate_policy(
     let mut obs = vec![0.0; spec.obs_dim];
     let mut next = vec![0.0; spec.obs_dim];
     let (mut u, mut a, mut lp) = (vec![0.0; spec.act_dim], vec![0.0; spec.act_dim], [0.0]);
+    let mut x = vec![0.0; spec.obs_dim];
     let mut rng = seeded(seed);
     let (mut ret, mut len, mut dist, mut have_dist) = (0.0, 0.0, 0.0, true);
     let mut pos = Some([0.0f64; 2]);
     for e in 0..episodes {
         env.reset(child_seed(seed, e as u64), Some(mode), &mut obs);
         loop {
-            let mut x = obs.clone();
+            x.copy_from_slice(&obs);
             if let Some(n) = norm {
                 n.apply(&mut x);
             }
@@ -190,7 +191,9 @@ pub fn train_expert(
         ));
     }
     let t = Instant::now();
-    let obs_dim = make_env()?.spec().obs_dim;
+    // Built now for its size, used for the final evaluation.
+    let mut eval_env = make_env()?;
+    let obs_dim = eval_env.spec().obs_dim;
     let norm = config
         .normalize_obs
         .then(|| Arc::new(Mutex::new(ObsNormalizer::new(obs_dim, 10.0))));
@@ -220,9 +223,8 @@ pub fn train_expert(
     )?;
     let train_seconds = t.elapsed().as_secs_f64();
     let norm = norm.map(|n| n.lock().expect("normaliser lock").clone());
-    let mut env = make_env()?;
     let ev = evaluate_policy(
-        env.as_mut(),
+        eval_env.as_mut(),
         &mut ppo.policy,
         norm.as_ref(),
         mode,
@@ -231,7 +233,7 @@ pub fn train_expert(
     );
     let tail = &recent[recent.len().saturating_sub(5)..];
     let rec = ExpertRecord {
-        env: env.spec().clone(),
+        env: eval_env.spec().clone(),
         mode,
         policy: config.ppo.policy.clone(),
         config: config.clone(),
