@@ -1,23 +1,7 @@
 //! The real binary in a temporary directory.
 
-use std::path::Path;
-use std::process::Command;
-
-fn imitate(dir: &Path, args: &[&str]) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_imitate"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        format!(
-            "{}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        ),
-    )
-}
+mod common;
+use common::imitate;
 
 const TINY: &[&str] = &[
     "--env-steps",
