@@ -77,19 +77,3 @@ pub fn names() -> Vec<&'static str> {
     v.extend_from_slice(imitate_mujoco::MUJOCO_ENVS);
     v
 }
-
-/// The paper's demonstration sizes: (expert steps per mode before the
-/// imbalance, labeled fraction). Reacher and the 2D task follow the authors'
-/// code (100,000 / 20,000 steps per mode); the label fractions are the
-/// paper's defaults (section 4.2); the other sizes are ours (the code has
-/// none): 50 episodes per mode of Walker2d, 20 of Humanoid (348-wide
-/// observations), 500 of Pusher.
-pub fn demo_defaults(env: &str) -> (usize, f64) {
-    match env {
-        "reacher6" => (100_000, 0.005),
-        "pusher6" => (50_000, 0.01),
-        "walker2d" => (50_000, 0.01),
-        "humanoid" => (20_000, 0.02),
-        _ => (20_000, 0.01),
-    }
-}

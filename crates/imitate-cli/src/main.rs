@@ -2,7 +2,6 @@
 
 mod commands;
 mod envs;
-mod overrides;
 mod ui;
 
 use clap::{Parser, Subcommand};

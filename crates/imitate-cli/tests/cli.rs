@@ -68,11 +68,25 @@ fn demos_train_eval_round_trip() {
     for k in ["obs", "actions", "latent", "position", "code", "predicted"] {
         assert!(ex.contains_key(k), "export lacks {k}");
     }
-    // The exported predictions reproduce the saved NMI.
+    // The exported predictions reproduce the saved NMI: count (code, predicted)
+    // pairs into the K×K matrix and recompute.
     let eval: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("run/eval.json")).unwrap()).unwrap();
     assert!(log.contains("NMI"), "{log}");
-    assert!(eval["nmi"].as_f64().is_some());
+    let ints = |k: &str| match &ex[k].data {
+        imitate::data::npz::ArrayData::I64(v) => v.clone(),
+        _ => panic!("{k} is not i64"),
+    };
+    let (code, pred) = (ints("code"), ints("predicted"));
+    assert_eq!(code.len(), pred.len());
+    let mut counts = vec![vec![0.0f64; 4]; 4];
+    for (&c, &p) in code.iter().zip(&pred) {
+        counts[c as usize][p as usize] += 1.0;
+    }
+    let saved: Vec<Vec<f64>> = serde_json::from_value(eval["counts"].clone()).unwrap();
+    assert_eq!(counts, saved);
+    let nmi = imitate::metrics::nmi(&counts);
+    assert!((nmi - eval["nmi"].as_f64().unwrap()).abs() < 1e-12, "{nmi} vs {}", eval["nmi"]);
 
     let (ok, log) = imitate(d, &["plot", "run"]);
     assert!(ok, "{log}");
@@ -98,7 +112,12 @@ fn bad_input_gives_clear_errors() {
     let (ok, log) = imitate(d, &["train", "--algo", "nope", "--out", "r2"]);
     assert!(!ok && log.contains("unknown method"), "{log}");
     let (ok, log) = imitate(d, &["train", "--set", "ppo.nope=1", "--out", "r3"]);
-    assert!(!ok && log.contains("unknown field `nope`"), "{log}");
+    assert!(!ok && log.contains("unknown key `nope`"), "{log}");
+    // The same strictness for a --config file, and nothing written on refusal.
+    std::fs::write(d.join("c.toml"), "algo = \"gail\"\n[method]\nrim_ramp_len = 5\n").unwrap();
+    let (ok, log) = imitate(d, &["train", "--config", "c.toml", "--out", "r5"]);
+    assert!(!ok && log.contains("method.rim_ramp_len") && log.contains("c.toml"), "{log}");
+    assert!(!d.join("r5").exists());
     // A demo file made for other env parameters is refused.
     let (ok, _) = imitate(
         d,

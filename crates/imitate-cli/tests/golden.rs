@@ -31,10 +31,6 @@ const TINY: &[&str] = &[
     "--set",
     "ppo.epochs=3",
     "--set",
-    "method.disc.updates=3",
-    "--set",
-    "method.disc.batch=64",
-    "--set",
     "eval.steps_per_code=120",
     "--set",
     "eval.repeats=1",
@@ -43,6 +39,9 @@ const TINY: &[&str] = &[
     "--set",
     "classifier.epochs=1",
 ];
+
+/// The discriminator's share of the tiny budget (adversarial methods only).
+const DISC: &[&str] = &["--set", "method.disc.updates=3", "--set", "method.disc.batch=64"];
 
 /// The RIM ramp of the Ess-InfoGAIL family starts at iteration 20 by default;
 /// a 3-iteration run must reach it.
@@ -171,7 +170,9 @@ fn cases() -> Vec<Case> {
                 args.extend_from_slice(RIM_EARLY);
             }
             if a.starts_with("bc") {
-                args.extend_from_slice(&["--set", "method.bc.epochs=3"]);
+                args.extend_from_slice(&["--set", "method.epochs=3"]);
+            } else {
+                args.extend_from_slice(DISC);
             }
             Case { name: a, args }
         })
@@ -186,6 +187,7 @@ fn cases() -> Vec<Case> {
             "reacher6",
         ];
         args.extend_from_slice(TINY);
+        args.extend_from_slice(DISC);
         args.extend_from_slice(RIM_EARLY);
         v.push(Case {
             name: "reacher6-ess-infogail",

@@ -42,6 +42,11 @@ pub enum Error {
     /// failed to compile).
     #[error("environment `{env}`: {why}")]
     Env { env: String, why: String },
+    /// Data that cannot serve the run: e.g. too few labeled rows for a
+    /// method that needs labels. `source` names the file (or says the set was
+    /// built in memory).
+    #[error("{source_name}: {msg}")]
+    Data { source_name: String, msg: String },
     /// Refusing to destroy something the user wrote.
     #[error("{} already exists; pass --force to overwrite it", .0.display())]
     Exists(PathBuf),

@@ -1,8 +1,7 @@
 //! Behavioural tests of the adversarial methods on a tiny budget: the 2D task
 //! with two modes, a few thousand demonstration steps and ~24k env steps.
 
-use imitate::algos::trainer::Learner;
-use imitate::algos::{train, TrainConfig};
+use imitate::algos::{train, Learner, TrainConfig};
 use imitate::data::build::build_demo_set;
 use imitate::data::{DemoConfig, DemoSet};
 use imitate::env::{make, make_expert, Env};
@@ -35,8 +34,10 @@ fn tiny(algo: &str, seed: u64) -> TrainConfig {
     c.ppo.n_envs = 16;
     c.ppo.n_steps = 60;
     c.ppo.epochs = 10;
-    c.method.disc.updates = 10;
-    c.method.disc.batch = 256;
+    if !algo.starts_with("bc") {
+        c.set("method.disc.updates", 10).unwrap();
+        c.set("method.disc.batch", 256).unwrap();
+    }
     c.eval = EvalConfig {
         steps_per_code: 1000,
         repeats: 1,
@@ -122,7 +123,7 @@ fn checkpoints_restore_the_same_policy() {
     let (_, learner) = train(&cfg, &make_env, &d, None, None, &mut |_| {}).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("c.safetensors");
-    learner.to_store(&cfg).save(&p).unwrap();
+    learner.to_store(&cfg).unwrap().save(&p).unwrap();
     let mut back = Learner::new(&cfg, 10, 2, 2, &mut imitate::rng::seeded(99)).unwrap();
     back.load(&imitate::nn::TensorStore::load(&p).unwrap())
         .unwrap();
@@ -183,35 +184,75 @@ fn methods_that_need_labels_refuse_unlabeled_demos() {
 
 #[test]
 fn ablations_differ_from_the_full_method_only_where_documented() {
-    use imitate::algos::{method, SkillPrior};
-    let full = method("ess-infogail").unwrap();
-    let no_gs = method("ess-infogail-no-gs").unwrap();
-    let no_rim = method("ess-infogail-no-rim").unwrap();
-    assert_eq!(full.skill_prior, SkillPrior::Gumbel);
-    assert_eq!(
-        imitate::algos::MethodConfig {
-            skill_prior: SkillPrior::Gumbel,
-            ..no_gs.clone()
-        },
-        full
+    let table = |name: &str| (imitate::algos::entry(name).unwrap().defaults)();
+    let (full, mut no_gs, mut no_rim) = (
+        table("ess-infogail"),
+        table("ess-infogail-no-gs"),
+        table("ess-infogail-no-rim"),
     );
-    assert_eq!(
-        imitate::algos::MethodConfig {
-            rim: full.rim,
-            ..no_rim
-        },
-        full
-    );
-    assert!(method("nope").is_err());
+    assert_eq!(full["learnable_prior"].as_bool(), Some(true));
+    assert_eq!(no_gs["learnable_prior"].as_bool(), Some(false));
+    no_gs.insert("learnable_prior".into(), true.into());
+    assert_eq!(no_gs, full);
+    no_rim.insert("rim".into(), full["rim"].clone());
+    assert_eq!(no_rim, full);
+    assert!(imitate::algos::entry("nope").is_err());
 }
 
 #[test]
 fn every_method_config_survives_a_toml_round_trip() {
     // A run's config.toml must rebuild exactly the method that was trained.
-    for (name, _) in imitate::algos::METHODS {
-        let cfg = TrainConfig::for_method(name).unwrap();
-        let back: TrainConfig = toml::from_str(&toml::to_string(&cfg).unwrap()).unwrap();
-        assert_eq!(back, cfg, "{name}");
+    for m in imitate::algos::METHODS {
+        let cfg = TrainConfig::for_method(m.name).unwrap();
+        let back = TrainConfig::from_toml(&toml::to_string(&cfg).unwrap(), "test").unwrap();
+        assert_eq!(back, cfg, "{}", m.name);
+    }
+}
+
+#[test]
+fn a_config_file_trains_the_method_it_names_and_nothing_else() {
+    // `algo` alone picks that method's defaults for [method].
+    let c = TrainConfig::from_toml("algo = \"gail\"\n", "c.toml").unwrap();
+    assert_eq!(c, TrainConfig::for_method("gail").unwrap());
+    let err = |text: &str| TrainConfig::from_toml(text, "c.toml").unwrap_err().to_string();
+    // A misspelled key anywhere in a file is refused, naming it.
+    let e = err("algo = \"gail\"\n[ppo]\nn_env = 3\n");
+    assert!(e.contains("ppo.n_env"), "{e}");
+    let e = err("seeed = 3\n");
+    assert!(e.contains("seeed"), "{e}");
+    // A setting of another method is refused: GAIL has no RIM, CGAIL's labels are not optional.
+    let e = err("algo = \"gail\"\n[method.rim]\nprior = 1.0\n");
+    assert!(e.contains("method.rim"), "{e}");
+    let e = err("algo = \"cgail\"\n[method]\nfull_labels = false\n");
+    assert!(e.contains("full_labels"), "{e}");
+    let e = err("algo = \"foo\"\n");
+    assert!(e.contains("unknown method `foo`"), "{e}");
+    // Out-of-range values are refused by the method's validate().
+    let e = err("algo = \"ess-infogail\"\n[method]\ngumbel_tau = 0.0\n");
+    assert!(e.contains("method.gumbel_tau"), "{e}");
+    let e = err("algo = \"triple-gail\"\n[method.selector]\nomega = 1.5\n");
+    assert!(e.contains("method.selector.omega"), "{e}");
+    let e = err("algo = \"bc\"\n[method]\nepochs = 0\n");
+    assert!(e.contains("method.epochs"), "{e}");
+    let e = err("[method.disc]\nbatch = 0\n");
+    assert!(e.contains("method.disc.batch"), "{e}");
+}
+
+#[test]
+fn missing_labels_are_a_data_error_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("d.npz");
+    let mut d = demos();
+    d.data = d.data.of_split(imitate::data::Split::Unlabeled);
+    d.save(&p, false).unwrap();
+    let d = DemoSet::load(&p).unwrap();
+    for algo in ["ess-infogail", "triple-gail", "bc"] {
+        let err = train(&tiny(algo, 0), &make_env, &d, None, None, &mut |_| {})
+            .err()
+            .unwrap();
+        assert!(matches!(err, imitate::Error::Data { .. }), "{algo}: {err}");
+        let e = err.to_string();
+        assert!(e.contains("d.npz") && e.contains("labeled"), "{algo}: {e}");
     }
 }
 
@@ -273,24 +314,12 @@ fn intention_gan_learns_a_posterior_over_its_intentions() {
 }
 
 #[test]
-fn conditional_discriminator_needs_full_labels() {
-    let d = demos();
-    let mut cfg = tiny("cgail", 0);
-    cfg.method.full_labels = false;
-    let err = train(&cfg, &make_env, &d, None, None, &mut |_| {})
-        .err()
-        .unwrap()
-        .to_string();
-    assert!(err.contains("full_labels"), "{err}");
-}
-
-#[test]
 fn per_mode_behaviour_cloning_follows_its_label_and_unconditional_does_not() {
     let d = demos();
     let mut clf = classifier(&d);
     let run = |algo: &str, clf: &mut BehaviourClassifier| {
         let mut cfg = tiny(algo, 0);
-        cfg.method.bc.epochs = 100;
+        cfg.set("method.epochs", 100).unwrap();
         let (s, _) = train(&cfg, &make_env, &d, Some(clf), None, &mut |_| {}).unwrap();
         s.eval.unwrap()
     };
@@ -331,7 +360,7 @@ fn triple_gail_selector_labels_the_unlabeled_demos_and_codes_separate_modes() {
     let mut clf = classifier(&d);
     let (mut nmi, mut sel_acc) = (0.0, 0.0);
     for seed in 0..2 {
-        let (s, mut learner) = train(
+        let (s, learner) = train(
             &tiny("triple-gail", seed),
             &make_env,
             &d,
@@ -354,7 +383,17 @@ fn triple_gail_selector_labels_the_unlabeled_demos_and_codes_separate_modes() {
                     .collect::<Vec<_>>()
             })
             .collect();
-        let z = learner.selector.as_mut().unwrap().logits(&x, u.len());
+        // The selector, restored from the run's tensors.
+        let store = learner.to_store(&tiny("triple-gail", seed)).unwrap();
+        let mut sel = imitate::algos::triple_gail::Selector::new(
+            u.obs_dim + u.act_dim,
+            2,
+            &Default::default(),
+            &mut imitate::rng::seeded(0),
+        )
+        .unwrap();
+        sel.net.load("selector", &store).unwrap();
+        let z = sel.logits(&x, u.len());
         let hits = z
             .chunks_exact(2)
             .zip(&u.mode)

@@ -46,17 +46,12 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("demos/{}.npz", a.env.env)));
-    if out.exists() && !a.force {
-        anyhow::bail!(
-            "{} already exists; pass --force to overwrite it",
-            out.display()
-        );
-    }
+    imitate::experiment::ensure_free(&out, a.force)?;
     let params = super::env_params(&a.env.env_param)?;
     let make = crate::envs::factory(&a.env.env, &params)?;
     let mut env = make()?;
     let mut expert = crate::envs::expert(env.spec(), a.experts.as_deref())?;
-    let (per_mode, label_fraction) = crate::envs::demo_defaults(&a.env.env);
+    let (per_mode, label_fraction) = imitate::data::build::paper_demo_sizes(&a.env.env);
     let cfg = DemoConfig {
         per_mode: a.per_mode.unwrap_or(per_mode),
         imbalance_ratio: a.imbalance,

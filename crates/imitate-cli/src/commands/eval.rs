@@ -1,10 +1,9 @@
 //! `imitate eval RUN_DIR`.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Result;
-use imitate::data::npz::{write_npz, Array};
+use imitate::experiment::ensure_free;
 use imitate::metrics::{evaluate, EvalRollouts};
 
 use crate::ui::Ui;
@@ -45,12 +44,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .unwrap_or_else(|| rd.path().join("eval_rollouts.npz"));
     let json = rd.path().join("eval.json");
     for p in [&export, &json] {
-        if p.exists() && !a.force {
-            anyhow::bail!(
-                "{} already exists; pass --force to overwrite it",
-                p.display()
-            );
-        }
+        ensure_free(p, a.force)?;
     }
     let mut ecfg = cfg.eval.clone();
     if let Some(r) = a.repeats {
@@ -68,76 +62,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         Some(&mut kept),
     )?;
     std::fs::write(&json, serde_json::to_string_pretty(&res)?)?;
-    // Export: rows of every code, concatenated.
-    let (d, act, ld) = (
-        spec.obs_dim,
-        spec.act_dim,
-        learner.latent.k + learner.latent.eps_dim,
-    );
-    let mut m = BTreeMap::new();
-    let cat_f = |f: &dyn Fn(&imitate::rl::Rollout) -> &Vec<f32>| {
-        kept.per_code
-            .iter()
-            .flat_map(|r| f(r).iter().cloned())
-            .collect::<Vec<f32>>()
-    };
-    let n: usize = kept.per_code.iter().map(|r| r.len()).sum();
-    m.insert("obs".into(), Array::f32(vec![n, d], cat_f(&|r| &r.obs)));
-    m.insert(
-        "next_obs".into(),
-        Array::f32(vec![n, d], cat_f(&|r| &r.next_obs)),
-    );
-    m.insert(
-        "actions".into(),
-        Array::f32(vec![n, act], cat_f(&|r| &r.actions)),
-    );
-    m.insert(
-        "latent".into(),
-        Array::f32(vec![n, ld], cat_f(&|r| &r.latent)),
-    );
-    m.insert(
-        "position".into(),
-        Array::f32(vec![n, 2], cat_f(&|r| &r.positions)),
-    );
-    m.insert(
-        "eval_reward".into(),
-        Array::f32(vec![n], cat_f(&|r| &r.eval_reward)),
-    );
-    let code: Vec<i64> = kept
-        .per_code
-        .iter()
-        .enumerate()
-        .flat_map(|(j, r)| std::iter::repeat_n(j as i64, r.len()))
-        .collect();
-    m.insert("code".into(), Array::i64(code));
-    m.insert(
-        "mode".into(),
-        Array::i64(
-            kept.per_code
-                .iter()
-                .flat_map(|r| r.modes.iter().map(|&x| x as i64))
-                .collect(),
-        ),
-    );
-    m.insert(
-        "predicted".into(),
-        Array::i64(kept.predicted.iter().flatten().map(|&x| x as i64).collect()),
-    );
-    m.insert(
-        "done".into(),
-        Array::bool(
-            kept.per_code
-                .iter()
-                .flat_map(|r| r.episode_end.iter().cloned())
-                .collect(),
-        ),
-    );
-    m.insert(
-        "n_envs".into(),
-        Array::i64(vec![kept.per_code.first().map_or(0, |r| r.n_envs as i64)]),
-    );
-    m.insert("env_id".into(), Array::string(spec.id.clone()));
-    write_npz(&export, &m)?;
+    kept.save(&export, &spec.id)?;
     ui.info(format!(
         "{}: NMI {:.3}  ENT {:.3}  task reward {:.2} (per mode {:?}) in {:.1}s",
         a.run_dir.display(),

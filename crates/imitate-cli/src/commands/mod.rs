@@ -17,8 +17,8 @@ pub fn list() -> Result<()> {
         println!("  {n}");
     }
     println!("methods (--algo):");
-    for (n, d) in imitate::algos::METHODS {
-        println!("  {n:<22} {d}");
+    for m in imitate::algos::METHODS {
+        println!("  {:<22} {}", m.name, m.about);
     }
     Ok(())
 }
@@ -62,7 +62,7 @@ pub struct LoadedRun {
     pub cfg: imitate::algos::TrainConfig,
     pub make: imitate::env::EnvFactory,
     pub spec: imitate::env::EnvSpec,
-    pub learner: imitate::algos::trainer::Learner,
+    pub learner: imitate::algos::Learner,
     pub classifier: imitate::metrics::BehaviourClassifier,
 }
 
@@ -70,13 +70,13 @@ pub struct LoadedRun {
 pub fn load_run(run_dir: &std::path::Path, checkpoint: &str) -> Result<LoadedRun> {
     use anyhow::Context;
     let dir = imitate::experiment::RunDir::open(run_dir)?;
-    let cfg: imitate::algos::TrainConfig = dir.read_config()?;
+    let cfg = imitate::algos::TrainConfig::from_run(&dir)?;
     let make = crate::envs::factory(&cfg.env, &cfg.env_params)?;
     let spec = make()?.spec().clone();
     let ck = dir.checkpoint(checkpoint);
     let store = imitate::nn::TensorStore::load(&ck)
         .with_context(|| format!("loading checkpoint {}", ck.display()))?;
-    let mut learner = imitate::algos::trainer::Learner::new(
+    let mut learner = imitate::algos::Learner::new(
         &cfg,
         spec.obs_dim,
         spec.act_dim,

@@ -174,15 +174,6 @@ fn draw_legend<'a>(chart: &mut Chart<'a, 'a>, font_size: u32) -> Result<()> {
     Ok(())
 }
 
-fn check_free(p: &Path, force: bool) -> Result<()> {
-    if p.exists() && !force {
-        anyhow::bail!(
-            "{} already exists; pass --force to overwrite it",
-            p.display()
-        );
-    }
-    Ok(())
-}
 
 fn curves(rd: &Path, out: &Path) -> Result<()> {
     let (h, rows) = read_metrics(&rd.join("metrics.csv"))?;
@@ -272,8 +263,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     } = super::load_run(&a.run_dir, &a.checkpoint)?;
     let traj_png = rd.path().join("trajectories.png");
     let curves_png = rd.path().join("curves.png");
-    check_free(&traj_png, a.force)?;
-    check_free(&curves_png, a.force)?;
+    imitate::experiment::ensure_free(&traj_png, a.force)?;
+    imitate::experiment::ensure_free(&curves_png, a.force)?;
     let ecfg = EvalConfig {
         steps_per_code: a.episodes * spec.max_steps,
         repeats: 1,

@@ -24,7 +24,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
-    let cfg: PpoConfig = crate::overrides::apply(&PpoConfig::default(), &a.set)?;
+    let cfg: PpoConfig = imitate::experiment::overrides::apply(&PpoConfig::default(), &a.set)?;
     let make = crate::envs::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
     let pb = ui.bar(a.iterations as u64, "ppo");
     let t = std::time::Instant::now();

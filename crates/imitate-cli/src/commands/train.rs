@@ -11,8 +11,8 @@ use crate::ui::Ui;
 
 fn algo_help() -> String {
     let mut s = String::from("Method to train:\n");
-    for (n, d) in METHODS {
-        s.push_str(&format!("  {n}: {d}\n"));
+    for m in METHODS {
+        s.push_str(&format!("  {}: {}\n", m.name, m.about));
     }
     s
 }
@@ -54,31 +54,47 @@ pub struct Args {
     pub no_eval: bool,
 }
 
-/// Builds the run's config from defaults, file and flags.
+/// Builds the run's config: the chosen method's defaults, then the file,
+/// then the flags and `--set` assignments (a flag is an assignment of its key).
 pub fn config(a: &Args) -> Result<TrainConfig> {
-    let mut cfg = match &a.config {
+    use imitate::experiment::overrides::parse_assignment;
+    use toml::Value;
+    let file = match &a.config {
         Some(p) => {
             let s =
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            toml::from_str(&s).with_context(|| format!("parsing {}", p.display()))?
+            Some(
+                toml::from_str::<toml::Table>(&s)
+                    .with_context(|| format!("parsing {}", p.display()))?,
+            )
         }
-        None => TrainConfig::default(),
+        None => None,
     };
+    let mut sets: Vec<(String, Value)> = Vec::new();
     if let Some(algo) = &a.algo {
-        cfg.method = imitate::algos::method(algo)?;
-        cfg.algo = algo.clone();
+        sets.push(("algo".into(), Value::String(algo.clone())));
     }
     if let Some(e) = &a.env {
-        cfg.env = e.clone();
+        sets.push(("env".into(), Value::String(e.clone())));
     }
-    cfg.env_params.extend(super::env_params(&a.env_param)?);
+    for (k, v) in super::env_params(&a.env_param)? {
+        let v = Value::try_from(v).with_context(|| format!("--env-param {k}"))?;
+        sets.push((format!("env_params.{k}"), v));
+    }
     if let Some(n) = a.env_steps {
-        cfg.total_env_steps = n;
+        sets.push(("total_env_steps".into(), Value::Integer(n as i64)));
     }
     if let Some(s) = a.seed {
-        cfg.seed = s;
+        sets.push(("seed".into(), Value::Integer(s as i64)));
     }
-    crate::overrides::apply(&cfg, &a.set)
+    for s in &a.set {
+        sets.push(parse_assignment(s)?);
+    }
+    let what = a
+        .config
+        .as_ref()
+        .map_or("the flags".to_string(), |p| format!("{} and the flags", p.display()));
+    TrainConfig::build(file.as_ref(), &sets).with_context(|| format!("config from {what}"))
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
@@ -130,11 +146,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         c.save(&run.checkpoint("classifier"))?;
         Some(c)
     };
-    let bc = cfg.method.trainer == imitate::algos::Trainer::BehaviourCloning;
-    let iters = if bc {
-        cfg.method.bc.epochs
-    } else {
-        cfg.iterations()
+    let bc = matches!(imitate::algos::build(&cfg)?, imitate::algos::Algo::Bc(_));
+    let iters = match imitate::algos::build(&cfg)? {
+        imitate::algos::Algo::Bc(b) => b.epochs,
+        imitate::algos::Algo::Adversarial(_) => cfg.iterations(),
     };
     if bc {
         ui.info(format!(

@@ -8,25 +8,32 @@
 //! - `bc-unconditional`: trained on all unlabeled and labeled expert rows with
 //!   a random one-hot code that carries no information, so the evaluation's
 //!   codes all give the same behaviour.
+//!
+//! An iteration is one epoch over the training rows; the run wrapper
+//! evaluates after the last.
+
+use std::time::Instant;
 
 use rand::seq::SliceRandom;
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use super::trainer::{Learner, Progress, TrainConfig, TrainSummary};
-use crate::data::{DemoSet, Split};
-use crate::env::Env;
-use crate::error::{Error, Result};
-use crate::experiment::RunDir;
-use crate::metrics::{evaluate, BehaviourClassifier};
+use super::config::positive;
+use super::learner::Learner;
+use super::record::{IterRecord, PhaseTimes};
+use super::run::Trainer;
+use super::{Algo, MethodConfig, TrainConfig};
+use crate::data::{DemoSet, Split, Transitions};
+use crate::env::EnvSpec;
+use crate::error::Result;
 use crate::nn::{loss::mse, Adam, AdamConfig, MlpCache};
 use crate::rl::policy::Squash;
 use crate::rl::LatentSource;
-use crate::rng::{child_seed, seeded};
+use crate::rng::{seeded, Rng};
 
 /// Behaviour-cloning settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct BcConfig {
     /// Condition on the label and train on the labeled set (false: all expert rows, no label).
     pub per_mode: bool,
@@ -49,142 +56,155 @@ impl Default for BcConfig {
     }
 }
 
-/// Trains the policy by behaviour cloning and evaluates it like the adversarial methods.
-pub fn train_bc(
-    cfg: &TrainConfig,
-    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
-    demos: &DemoSet,
-    mut classifier: Option<&mut BehaviourClassifier>,
-    mut run: Option<&mut RunDir>,
-    progress: &mut dyn FnMut(&Progress),
-) -> Result<(TrainSummary, Learner)> {
-    let start = std::time::Instant::now();
-    let bc = &cfg.method.bc;
-    if bc.epochs == 0 || bc.batch == 0 {
-        return Err(Error::config(
-            "method.bc",
-            "epochs and batch must be at least 1",
-        ));
+/// `bc-unconditional`'s settings.
+pub fn config_unconditional() -> BcConfig {
+    BcConfig {
+        per_mode: false,
+        ..Default::default()
     }
-    let spec = make_env()?.spec().clone();
-    demos.check_env(std::path::Path::new("<demonstrations>"), &spec)?;
-    let mut rng = seeded(cfg.seed);
-    let mut learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
-    let rows = if bc.per_mode {
-        demos.data.of_split(Split::Labeled)
-    } else {
-        let idx: Vec<usize> = (0..demos.data.len())
-            .filter(|&i| demos.data.split[i] != Split::HeldBack as u8)
+}
+
+impl MethodConfig for BcConfig {
+    fn validate(&self) -> Result<()> {
+        positive("method.epochs", self.epochs as f64)?;
+        positive("method.batch", self.batch as f64)?;
+        positive("method.lr", self.lr as f64)
+    }
+    fn into_algo(self) -> Algo {
+        Algo::Bc(self)
+    }
+}
+
+/// Behaviour cloning as a [`Trainer`].
+pub struct BcTrainer {
+    cfg: BcConfig,
+    learner: Learner,
+    rows: Transitions,
+    /// `[n, act]` targets in the pre-squash space of the policy.
+    target: Vec<f32>,
+    opt: Adam,
+    cache: MlpCache,
+    grads: Vec<f32>,
+    order: Vec<usize>,
+    rng: Rng,
+    obs_dim: usize,
+    act_dim: usize,
+}
+
+impl BcTrainer {
+    /// The policy and the training rows for `cfg` on `demos`.
+    pub fn new(cfg: &TrainConfig, bc: BcConfig, demos: &DemoSet, spec: &EnvSpec) -> Result<Self> {
+        let mut rng = seeded(cfg.seed);
+        let learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
+        let rows = if bc.per_mode {
+            demos.data.of_split(Split::Labeled)
+        } else {
+            let idx: Vec<usize> = (0..demos.data.len())
+                .filter(|&i| demos.data.split[i] != Split::HeldBack as u8)
+                .collect();
+            demos.data.select(&idx)
+        };
+        if rows.is_empty() {
+            return Err(demos.error(format!(
+                "`{}` has no training rows ({})",
+                cfg.algo,
+                if bc.per_mode {
+                    "per-mode cloning needs labeled rows, split 1"
+                } else {
+                    "no expert rows outside the held-back split"
+                }
+            )));
+        }
+        if bc.per_mode && rows.label.iter().any(|&y| y < 0 || y as usize >= spec.num_modes) {
+            return Err(demos.error(format!(
+                "per-mode cloning needs a label in 0..{} on every labeled row (split 1)",
+                spec.num_modes
+            )));
+        }
+        let target = rows
+            .actions
+            .iter()
+            .map(|&x| match learner.ppo.policy.squash {
+                Squash::Tanh => x.clamp(-0.999, 0.999).atanh(),
+                Squash::Clip => x,
+            })
             .collect();
-        demos.data.select(&idx)
-    };
-    if rows.is_empty() {
-        return Err(Error::config(
-            "demos",
-            format!(
-                "`{}` has no training rows (per_mode needs labeled rows)",
-                cfg.algo
-            ),
-        ));
-    }
-    let (d, a, k) = (spec.obs_dim, spec.act_dim, learner.latent.k);
-    let ld = learner.latent.dim();
-    let inp = d + ld;
-    // Targets in the pre-squash space of the policy.
-    let target: Vec<f32> = rows
-        .actions
-        .iter()
-        .map(|&x| match learner.ppo.policy.squash {
-            Squash::Tanh => x.clamp(-0.999, 0.999).atanh(),
-            Squash::Clip => x,
+        let net = &learner.ppo.policy.net;
+        Ok(BcTrainer {
+            opt: Adam::new(AdamConfig::lr(bc.lr), net.num_params()),
+            grads: net.zero_grads(),
+            order: (0..rows.len()).collect(),
+            cfg: bc,
+            learner,
+            rows,
+            target,
+            cache: MlpCache::default(),
+            rng,
+            obs_dim: spec.obs_dim,
+            act_dim: spec.act_dim,
         })
-        .collect();
-    let mut opt = Adam::new(AdamConfig::lr(bc.lr), learner.ppo.policy.net.num_params());
-    let mut cache = MlpCache::default();
-    let mut grads = learner.ppo.policy.net.zero_grads();
-    let mut order: Vec<usize> = (0..rows.len()).collect();
-    let (mut x, mut y) = (Vec::new(), Vec::new());
-    for epoch in 0..bc.epochs {
-        order.shuffle(&mut rng);
-        let mut total = 0.0;
-        let mut n_mb = 0;
-        for chunk in order.chunks(bc.batch) {
+    }
+}
+
+impl Trainer for BcTrainer {
+    fn iterations(&self) -> usize {
+        self.cfg.epochs
+    }
+
+    fn steps_per_iteration(&self) -> usize {
+        0
+    }
+
+    fn iterate(&mut self, epoch: usize) -> Result<(IterRecord, PhaseTimes)> {
+        let t0 = Instant::now();
+        let (d, a, k) = (self.obs_dim, self.act_dim, self.learner.latent.k);
+        let ld = self.learner.latent.dim();
+        let policy = &mut self.learner.ppo.policy;
+        self.order.shuffle(&mut self.rng);
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        let (mut total, mut n_mb) = (0.0, 0);
+        for chunk in self.order.chunks(self.cfg.batch) {
             x.clear();
             y.clear();
             for &i in chunk {
-                x.extend_from_slice(&rows.obs[i * d..(i + 1) * d]);
-                let code = if bc.per_mode {
-                    rows.label[i] as usize
+                x.extend_from_slice(&self.rows.obs[i * d..(i + 1) * d]);
+                let code = if self.cfg.per_mode {
+                    self.rows.label[i] as usize
                 } else {
-                    rng.gen_range(0..k.max(1))
+                    self.rng.gen_range(0..k.max(1))
                 };
                 x.extend((0..ld).map(|j| if j < k && j == code { 1.0 } else { 0.0 }));
-                y.extend_from_slice(&target[i * a..(i + 1) * a]);
+                y.extend_from_slice(&self.target[i * a..(i + 1) * a]);
             }
-            debug_assert_eq!(x.len(), chunk.len() * inp);
             // [m, obs + latent] -> mean [m, act]
-            let mean = learner
-                .ppo
-                .policy
-                .net
-                .forward(&x, chunk.len(), &mut cache)
-                .to_vec();
+            let mean = policy.net.forward(&x, chunk.len(), &mut self.cache).to_vec();
             let mut dy = vec![0.0; mean.len()];
             total += mse(&mean, &y, 1.0, &mut dy);
             n_mb += 1;
-            grads.fill(0.0);
-            learner
-                .ppo
-                .policy
+            self.grads.fill(0.0);
+            policy
                 .net
-                .backward(&mut cache, &dy, &mut grads, None);
-            opt.step(&mut learner.ppo.policy.net.params, &grads);
+                .backward(&mut self.cache, &dy, &mut self.grads, None);
+            self.opt.step(&mut policy.net.params, &self.grads);
         }
-        let last = epoch + 1 == bc.epochs;
-        let eval = match (&mut classifier, last) {
-            (Some(c), true) => Some(evaluate(
-                make_env,
-                &mut learner.ppo.policy,
-                &learner.latent,
-                c,
-                &cfg.eval,
-                child_seed(cfg.seed, 2),
-                None,
-            )?),
-            _ => None,
-        };
-        let rec = super::trainer::IterRecord {
+        let mut rec = IterRecord {
             iteration: epoch,
-            wall_s: start.elapsed().as_secs_f64(),
-            eval,
+            bc_mse: total / n_mb.max(1) as f32,
             ..Default::default()
         };
-        if let Some(rd) = run.as_deref_mut() {
-            rd.log(&[
-                ("epoch", epoch as f64),
-                ("bc/mse", (total / n_mb as f32) as f64),
-                ("wall_s", rec.wall_s),
-            ])?;
-        }
-        progress(&Progress {
-            record: &rec,
-            iterations: bc.epochs,
-        });
-        if last {
-            let mut summary = TrainSummary {
-                iterations: bc.epochs,
-                wall_s: start.elapsed().as_secs_f64(),
-                prior: learner.latent.probs(),
-                eval: rec.eval.clone(),
-                ..TrainSummary::start(cfg, &spec.id, classifier.as_deref())
-            };
-            summary.ppo_s = summary.wall_s;
-            if let Some(rd) = run.as_deref_mut() {
-                learner.to_store(cfg).save(&rd.checkpoint("final"))?;
-                rd.write_summary(&summary)?;
-            }
-            return Ok((summary, learner));
-        }
+        rec.set_prior(&self.learner.latent.probs());
+        let times = PhaseTimes {
+            ppo_s: t0.elapsed().as_secs_f64(),
+            ..Default::default()
+        };
+        Ok((rec, times))
     }
-    unreachable!("bc.epochs is validated to be at least 1")
+
+    fn learner(&mut self) -> &mut Learner {
+        &mut self.learner
+    }
+
+    fn into_learner(self: Box<Self>) -> Learner {
+        self.learner
+    }
 }

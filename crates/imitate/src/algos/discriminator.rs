@@ -11,7 +11,7 @@ use crate::rng::Rng;
 
 /// Shape of the discriminator.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct DiscShape {
     /// Hidden widths of the shared body.
     pub hidden: Vec<usize>,

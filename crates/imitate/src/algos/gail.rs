@@ -9,35 +9,67 @@
 //! given a uniform one-hot code that nothing rewards it to use, so its NMI
 //! measures how much the codes separate modes by accident.
 
-use super::{DiscConfig, MethodConfig, RewardForm, RimWeights, SkillPrior};
+use serde::{Deserialize, Serialize};
+
+use super::config::{non_negative, DiscConfig};
+use super::disc_step::DiscStep;
+use super::method::{Method, Parts, RowHeads};
+use super::{Algo, MethodConfig, RewardForm};
+use crate::error::Result;
 
 /// GAIL's settings.
-pub fn config() -> MethodConfig {
-    MethodConfig {
-        skill_prior: SkillPrior::Uniform,
-        eps_dim: 0,
-        gumbel_tau: 0.1,
-        prior_first_epoch_only: true,
-        prior_from_rim: true,
-        prior_lr: 1e-2,
-        reward: RewardForm::NegLogOneMinusD,
-        info_reward_coef: 0.0,
-        eps_reward_coef: 0.0,
-        task_reward_coef: 0.005,
-        qc_policy_coef: 0.0,
-        qc_labeled_coef: 0.0,
-        rim: RimWeights::OFF,
-        rim_ramp_start: 20,
-        rim_ramp_len: 50,
-        full_labels: false,
-        conditional_disc: false,
-        policy_entropy_coef: 0.0,
-        contrastive_coef: 0.0,
-        contrastive_sigma: 0.05,
-        contrastive_temp: 0.5,
-        selector: Default::default(),
-        disc: DiscConfig::default(),
-        trainer: super::Trainer::Adversarial,
-        bc: Default::default(),
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GailConfig {
+    /// Discriminator-logit reward transform.
+    pub reward: RewardForm,
+    /// Weight of the env's own (mode-independent) training reward (the authors' small term).
+    pub task_reward_coef: f32,
+    /// Discriminator settings.
+    pub disc: DiscConfig,
+}
+
+impl Default for GailConfig {
+    fn default() -> Self {
+        GailConfig {
+            reward: RewardForm::NegLogOneMinusD,
+            task_reward_coef: 0.005,
+            disc: DiscConfig::default(),
+        }
+    }
+}
+
+impl MethodConfig for GailConfig {
+    fn validate(&self) -> Result<()> {
+        non_negative("method.task_reward_coef", self.task_reward_coef)?;
+        self.disc.validate()
+    }
+    fn into_algo(self) -> Algo {
+        Algo::Adversarial(Box::new(Gail {
+            cfg: self,
+            parts: Parts::GAIL,
+        }))
+    }
+}
+
+/// GAIL on the shared loop; with other `parts`, conditional GAIL.
+pub struct Gail {
+    pub(crate) cfg: GailConfig,
+    pub(crate) parts: Parts,
+}
+
+impl Method for Gail {
+    fn parts(&self) -> Parts {
+        self.parts
+    }
+    fn disc(&self) -> &DiscConfig {
+        &self.cfg.disc
+    }
+    fn disc_losses(&mut self, s: &mut DiscStep) {
+        s.gan(1.0);
+        s.gradient_penalty();
+    }
+    fn reward(&self, h: &RowHeads) -> f32 {
+        h.reward(self.cfg.reward, self.cfg.task_reward_coef, 0.0, 0.0)
     }
 }

@@ -1,10 +1,12 @@
 //! Pure pieces of the adversarial objectives: the logit-to-reward transform,
-//! the RIM loss with a label prior, and the Gumbel-softmax sample with its
-//! gradient. All are unit-tested against hand computation or finite differences.
+//! the RIM loss with a label prior, the InfoNCE loss of Elastic-InfoGAIL and
+//! the selector's exact adversarial term of Triple-GAIL. All are unit-tested
+//! against hand computation or finite differences. (The Gumbel-softmax sample
+//! and its gradient live with the latent space, in `rl::latent`.)
 
 use serde::{Deserialize, Serialize};
 
-use crate::nn::loss::{log_softmax, softmax, softplus};
+use crate::nn::loss::{softmax, softplus};
 
 /// How a discriminator logit `d` becomes a policy reward.
 ///
@@ -42,7 +44,7 @@ impl RewardForm {
 
 /// Weights of the RIM loss (eq. 8 of the paper, in the authors' split form).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RimWeights {
     /// Weight of the mean conditional entropy `E_i H(Q(·|s_i, a_i))` (cluster assumption).
     pub cond_entropy: f32,
@@ -139,27 +141,6 @@ pub fn rim_loss(
     }
 }
 
-/// Gumbel-softmax sample (eq. 7): `c = softmax((log softmax(θ) + g) / τ)`.
-pub fn gumbel_softmax(theta: &[f32], gumbel: &[f32], tau: f32, c: &mut [f32]) {
-    let k = theta.len();
-    let mut lp = vec![0.0; k];
-    log_softmax(theta, k, &mut lp);
-    let y: Vec<f32> = (0..k).map(|j| (lp[j] + gumbel[j]) / tau).collect();
-    softmax(&y, k, c);
-}
-
-/// Adds `∂L/∂θ` given `dc = ∂L/∂c` for a sample `c` of [`gumbel_softmax`]
-/// (which depends on θ only through `c` itself and `p = softmax(θ)`).
-pub fn gumbel_softmax_backward(c: &[f32], p: &[f32], dc: &[f32], tau: f32, dtheta: &mut [f32]) {
-    let k = c.len();
-    let dot: f32 = c.iter().zip(dc).map(|(a, b)| a * b).sum();
-    let v: Vec<f32> = (0..k).map(|j| c[j] * (dc[j] - dot)).collect();
-    let sv: f32 = v.iter().sum();
-    for m in 0..k {
-        dtheta[m] += (v[m] - p[m] * sv) / tau;
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -205,43 +186,6 @@ mod tests {
             let t = rim_loss(x, 3, &lp3, w, 1.0, g);
             w.cond_entropy * t.cond_entropy + w.marginal * t.marginal + w.prior * t.prior
         });
-    }
-
-    #[test]
-    fn gumbel_softmax_gradient_matches_finite_differences() {
-        let g = [0.3, -1.2, 0.5];
-        let wc = [1.0, -2.0, 0.5];
-        let tau = 0.7;
-        check(&[0.1, 0.4, -0.3], &|theta, grad| {
-            let mut c = [0.0; 3];
-            gumbel_softmax(theta, &g, tau, &mut c);
-            let mut p = [0.0; 3];
-            softmax(theta, 3, &mut p);
-            gumbel_softmax_backward(&c, &p, &wc, tau, grad);
-            c.iter().zip(&wc).map(|(a, b)| a * b).sum()
-        });
-    }
-
-    #[test]
-    fn low_temperature_gumbel_samples_follow_the_prior() {
-        let mut rng = crate::rng::seeded(4);
-        let theta = [0.0f32, 1.0, 2.0];
-        let mut counts = [0usize; 3];
-        for _ in 0..20_000 {
-            let g: Vec<f32> = (0..3).map(|_| crate::rng::gumbel(&mut rng)).collect();
-            let mut c = [0.0; 3];
-            gumbel_softmax(&theta, &g, 0.1, &mut c);
-            let arg = (0..3).max_by(|&a, &b| c[a].total_cmp(&c[b])).unwrap();
-            counts[arg] += 1;
-        }
-        let mut p = [0.0; 3];
-        softmax(&theta, 3, &mut p);
-        for j in 0..3 {
-            assert!(
-                (counts[j] as f32 / 20_000.0 - p[j]).abs() < 0.015,
-                "{counts:?} vs {p:?}"
-            );
-        }
     }
 }
 

@@ -31,19 +31,23 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::config::{positive, weights, DiscConfig};
+use super::discriminator::SplitPass;
+use super::disc_step::{sample_rows, DiscStep};
+use super::expert_data::with_label;
 use super::losses::selector_adversarial;
-use super::{gail, MethodConfig, SkillPrior};
+use super::method::{Labels, Method, Parts, RealSide, RowHeads};
+use super::{Algo, MethodConfig, RewardForm};
 use crate::error::Result;
-use crate::nn::loss::softmax_cross_entropy;
-use crate::nn::{Activation, Adam, AdamConfig, Init, Mlp, MlpCache, MlpConfig};
+use crate::nn::loss::{bce_with_logits, softmax_cross_entropy};
+use crate::nn::{Activation, Adam, AdamConfig, Init, Mlp, MlpCache, MlpConfig, TensorStore};
+use crate::rl::SkillPrior;
 use crate::rng::{categorical, Rng};
 
-/// The selector `C(c|s,a)` and its mixing weights (off for other methods).
+/// The selector `C(c|s,a)` and its mixing weights.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SelectorConfig {
-    /// Use a selector at all (Triple-GAIL).
-    pub enabled: bool,
     /// ω: share of the policy's triples among `D`'s fake ones (the rest are selector-labeled).
     pub omega: f32,
     /// λ_E: weight of the selector's cross-entropy on labeled expert pairs.
@@ -59,7 +63,6 @@ pub struct SelectorConfig {
 impl Default for SelectorConfig {
     fn default() -> Self {
         SelectorConfig {
-            enabled: false,
             omega: 0.5,
             labeled_coef: 1.0,
             generated_coef: 0.1,
@@ -70,17 +73,159 @@ impl Default for SelectorConfig {
 }
 
 /// Triple-GAIL's settings.
-pub fn config() -> MethodConfig {
-    MethodConfig {
-        skill_prior: SkillPrior::Uniform,
-        conditional_disc: true,
-        policy_entropy_coef: 1e-3,
-        selector: SelectorConfig {
-            enabled: true,
-            ..Default::default()
-        },
-        ..gail::config()
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TripleGailConfig {
+    /// Discriminator-logit reward transform.
+    pub reward: RewardForm,
+    /// Weight of the env's own (mode-independent) training reward.
+    pub task_reward_coef: f32,
+    /// λ_H, the policy's entropy bonus.
+    pub policy_entropy_coef: f32,
+    /// Label every expert row by its ground-truth mode (the original paper's
+    /// setting; default: the small labeled split, the rest for the selector).
+    pub full_labels: bool,
+    /// The selector.
+    pub selector: SelectorConfig,
+    /// Discriminator settings.
+    pub disc: DiscConfig,
+}
+
+impl Default for TripleGailConfig {
+    fn default() -> Self {
+        TripleGailConfig {
+            reward: RewardForm::NegLogOneMinusD,
+            task_reward_coef: 0.005,
+            policy_entropy_coef: 1e-3,
+            full_labels: false,
+            selector: SelectorConfig::default(),
+            disc: DiscConfig::default(),
+        }
     }
+}
+
+impl MethodConfig for TripleGailConfig {
+    fn validate(&self) -> Result<()> {
+        let s = &self.selector;
+        weights(&[
+            ("task_reward_coef", self.task_reward_coef),
+            ("policy_entropy_coef", self.policy_entropy_coef),
+            ("selector.labeled_coef", s.labeled_coef),
+            ("selector.generated_coef", s.generated_coef),
+        ])?;
+        if !(0.0..=1.0).contains(&s.omega) {
+            return Err(crate::Error::config(
+                "method.selector.omega",
+                format!("{}: must lie in [0, 1]", s.omega),
+            ));
+        }
+        positive("method.selector.lr", s.lr as f64)?;
+        if s.hidden.contains(&0) {
+            return Err(crate::Error::config("method.selector.hidden", "widths must be ≥ 1"));
+        }
+        self.disc.validate()
+    }
+    fn into_algo(self) -> Algo {
+        Algo::Adversarial(Box::new(TripleGail {
+            cfg: self,
+            selector: None,
+        }))
+    }
+}
+
+/// Triple-GAIL on the shared loop: the method owns its selector.
+pub struct TripleGail {
+    cfg: TripleGailConfig,
+    selector: Option<Selector>,
+}
+
+impl Method for TripleGail {
+    fn parts(&self) -> Parts {
+        Parts {
+            conditional: true,
+            labels: if self.cfg.full_labels {
+                Labels::AllRows
+            } else {
+                Labels::LabeledSplit
+            },
+            real_side: RealSide::Labeled,
+            entropy_bonus: self.cfg.policy_entropy_coef,
+            skill_prior: SkillPrior::Uniform,
+            ..Parts::GAIL
+        }
+    }
+    fn disc(&self) -> &DiscConfig {
+        &self.cfg.disc
+    }
+    fn build(&mut self, pair_dim: usize, k: usize, rng: &mut Rng) -> Result<()> {
+        self.selector = Some(Selector::new(pair_dim, k, &self.cfg.selector, rng)?);
+        Ok(())
+    }
+    fn disc_losses(&mut self, s: &mut DiscStep) {
+        s.gan(self.cfg.selector.omega);
+        s.gradient_penalty();
+        let sel = self.selector.as_mut().expect("built before training");
+        s.stats.selector_adversarial += selector_phase(s, sel, &self.cfg);
+    }
+    fn reward(&self, h: &RowHeads) -> f32 {
+        h.reward(self.cfg.reward, self.cfg.task_reward_coef, 0.0, 0.0)
+    }
+    fn save_into(&self, store: &mut TensorStore) {
+        if let Some(sel) = &self.selector {
+            for (n, sh, v) in sel.net.tensors("selector") {
+                store.insert(n, sh, v);
+            }
+        }
+    }
+    fn load_from(&mut self, store: &TensorStore) -> Result<()> {
+        match &mut self.selector {
+            Some(sel) => sel.net.load("selector", store),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Triple-GAIL's part of a discriminator step: `D`'s fake triples from the
+/// selector (unlabeled expert pairs with a sampled label, weight `1 − ω`),
+/// whose gradient goes into `s.grads`, and one selector step. Returns the
+/// selector's adversarial term.
+fn selector_phase(s: &mut DiscStep, sel: &mut Selector, cfg: &TripleGailConfig) -> f32 {
+    let (b, k, disc, ex) = (s.b, s.k, s.disc, s.ex);
+    let w = disc.body.input_dim() - k;
+    let (mut u, mut lab, mut idx) = (Vec::new(), Vec::new(), Vec::new());
+    sample_rows(&ex.sel_unl, w, ex.sel_unl.len() / w, b, s.rng, &mut u, &mut idx);
+    // D's fake side: (s, a, c ~ C(·|s,a)).
+    let picked = pick_labels(sel, &u, b, k, s.rng);
+    let mut pass = SplitPass::default();
+    pass.forward(disc, &with_label(&u, w, &picked, k), b, s.threads);
+    let mut dd = vec![0.0; b];
+    let zeros = vec![0.0; b];
+    bce_with_logits(
+        &pass.d,
+        &zeros,
+        0.5 * cfg.disc.gan_coef * (1.0 - cfg.selector.omega),
+        &mut dd,
+    );
+    pass.backward(disc, Some(&dd), None, None, s.grads);
+    // The selector: D's logit of every pair under every label, [b, K].
+    let every: Vec<usize> = (0..b * k).map(|j| j % k).collect();
+    let u_rep: Vec<f32> = u
+        .chunks_exact(w)
+        .flat_map(|r| (0..k).flat_map(move |_| r.iter().copied()))
+        .collect();
+    let mut all = SplitPass::default();
+    all.forward(disc, &with_label(&u_rep, w, &every, k), b * k, s.threads);
+    sample_rows(&ex.sel_lab, w, ex.lab_y.len(), b, s.rng, &mut lab, &mut idx);
+    let lab_y: Vec<usize> = idx.iter().map(|&i| ex.lab_y[i]).collect();
+    // Policy pairs without their code columns, labeled with the code.
+    let pi: Vec<f32> = s.x[..b * (w + k)]
+        .chunks_exact(w + k)
+        .flat_map(|r| r[..w].iter().copied())
+        .collect();
+    let st = selector_step(sel, &cfg.selector, k, &u, &all.d, &lab, &lab_y, &pi, s.codes);
+    s.stats.qc_labeled_acc += st.labeled_acc;
+    s.stats.qc_policy_acc += st.policy_acc;
+    st.adversarial
 }
 
 /// The selector network with its optimiser.

@@ -175,7 +175,24 @@ pub fn build_demo_set(
         num_modes: k,
         data,
         info,
+        source: None,
     })
+}
+
+/// The paper's demonstration sizes: (expert steps per mode before the
+/// imbalance, labeled fraction). Reacher and the 2D task follow the authors'
+/// code (100,000 / 20,000 steps per mode); the label fractions are the
+/// paper's defaults (section 4.2); the other sizes are ours (the code has
+/// none): 50 episodes per mode of Walker2d, 20 of Humanoid (348-wide
+/// observations), 500 of Pusher.
+pub fn paper_demo_sizes(env: &str) -> (usize, f64) {
+    match env {
+        "reacher6" => (100_000, 0.005),
+        "pusher6" => (50_000, 0.01),
+        "walker2d" => (50_000, 0.01),
+        "humanoid" => (20_000, 0.02),
+        _ => (20_000, 0.01),
+    }
 }
 
 #[cfg(test)]
@@ -223,7 +240,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("d.npz");
         set.save(&p, false).unwrap();
-        let back = DemoSet::load_for(&p, env.spec()).unwrap();
+        let mut back = DemoSet::load_for(&p, env.spec()).unwrap();
+        assert_eq!(back.source.as_deref(), Some(p.as_path()));
+        back.source = None;
         assert_eq!(back, set);
         // never overwritten silently
         assert!(matches!(set.save(&p, false), Err(Error::Exists(_))));

@@ -20,7 +20,7 @@
 //! In Python: `d = numpy.load("demos.npz"); d["obs"][d["split"] == 0]`.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::npz::{read_npz, write_npz, Array, ArrayData};
 use crate::env::EnvSpec;
@@ -202,6 +202,9 @@ pub struct DemoSet {
     pub data: Transitions,
     /// How the set was built (JSON, informational).
     pub info: serde_json::Value,
+    /// The file it was read from (`None`: built in memory); errors about the
+    /// data name it.
+    pub source: Option<PathBuf>,
 }
 
 fn take(arrays: &mut BTreeMap<String, Array>, key: &str, path: &Path) -> Result<Array> {
@@ -374,6 +377,7 @@ impl DemoSet {
             num_modes: num_modes as usize,
             data,
             info,
+            source: Some(path.to_path_buf()),
         })
     }
 
@@ -383,6 +387,22 @@ impl DemoSet {
         let d = Self::load(path)?;
         d.check_env(path, spec)?;
         Ok(d)
+    }
+
+    /// How errors about this set name it: its file, or "demonstrations built in memory".
+    pub fn source_name(&self) -> String {
+        match &self.source {
+            Some(p) => p.display().to_string(),
+            None => "demonstrations built in memory".into(),
+        }
+    }
+
+    /// A data error about this set.
+    pub fn error(&self, msg: impl Into<String>) -> Error {
+        Error::Data {
+            source_name: self.source_name(),
+            msg: msg.into(),
+        }
     }
 
     /// Errors unless the set matches `spec`.

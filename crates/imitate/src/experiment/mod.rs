@@ -1,4 +1,5 @@
-//! Run directories: everything a training run leaves on disk.
+//! Run directories (everything a training run leaves on disk) and strict
+//! settings trees ([`overrides`]).
 //!
 //! ```text
 //! RUN_DIR/
@@ -8,6 +9,8 @@
 //!   summary.json         final metrics and timings
 //! ```
 
+pub mod overrides;
+
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -15,6 +18,15 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
+
+/// Refuses to replace `path` unless `force`: the one "exists; pass --force" check.
+pub fn ensure_free(path: &Path, force: bool) -> Result<()> {
+    if path.exists() && !force {
+        Err(Error::Exists(path.to_path_buf()))
+    } else {
+        Ok(())
+    }
+}
 
 /// An open run directory.
 pub struct RunDir {
@@ -81,11 +93,11 @@ impl RunDir {
         std::fs::write(&p, s).map_err(|e| Error::io(&p, e))
     }
 
-    /// Reads `config.toml` back.
-    pub fn read_config<T: serde::de::DeserializeOwned>(&self) -> Result<T> {
+    /// The text of `config.toml` and its path.
+    pub fn config_text(&self) -> Result<(String, PathBuf)> {
         let p = self.root.join("config.toml");
         let s = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-        toml::from_str(&s).map_err(|e| Error::format(&p, e.to_string()))
+        Ok((s, p))
     }
 
     /// Appends one metrics row; the first row fixes the columns.

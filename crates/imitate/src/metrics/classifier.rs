@@ -14,7 +14,7 @@ use crate::rng::seeded;
 
 /// Training settings of the classifier.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ClassifierConfig {
     /// Hidden widths.
     pub hidden: Vec<usize>,

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::classifier::{features, BehaviourClassifier};
 use super::cluster::{ent, nmi};
-use crate::algos::latent::LatentSpace;
+use crate::rl::LatentSpace;
 use crate::env::{Env, VecEnv};
 use crate::error::Result;
 use crate::rl::{GaussianPolicy, LatentSource, Rollout};
@@ -15,7 +15,7 @@ use crate::rng::{child_seed, seeded};
 
 /// How much to roll out per evaluation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct EvalConfig {
     /// Env steps per code and repeat (rounded up to whole episodes of the env's length).
     pub steps_per_code: usize,
@@ -56,12 +56,74 @@ pub struct EvalResult {
 }
 
 /// The evaluation rollouts, for export.
+///
+/// [`EvalRollouts::save`] writes them as `.npz` (numpy's format): the rows of
+/// every code, concatenated code by code, each code's rows time-major
+/// (row `t·n_envs + i` is step `t` of env `i`). `n` rows in all:
+///
+/// | key | dtype | shape | meaning |
+/// |---|---|---|---|
+/// | `obs` | f32 | `[n, obs_dim]` | observation `s_t` |
+/// | `next_obs` | f32 | `[n, obs_dim]` | `s_{t+1}` (the classifier's input with `a_t`) |
+/// | `actions` | f32 | `[n, act_dim]` | action `a_t` |
+/// | `latent` | f32 | `[n, K + eps_dim]` | the policy's code input `[c, ε]` |
+/// | `position` | f32 | `[n, 2]` | the env's 2D position (for plots) |
+/// | `eval_reward` | f32 | `[n]` | the mode's own task reward of the step |
+/// | `code` | i64 | `[n]` | the one-hot code `j` the row was generated with |
+/// | `mode` | i64 | `[n]` | the env's mode (the evaluation runs code `j` in mode `j`) |
+/// | `predicted` | i64 | `[n]` | the behaviour classifier's label of the row |
+/// | `done` | bool | `[n]` | the episode ended after this step |
+/// | `n_envs` | i64 | `[1]` | envs per code |
+/// | `env_id` | str | – | the env's registry name |
+///
+/// `counts[j][y]` of the evaluation is the number of rows with `code = j`
+/// and `predicted = y`, summed over repeats.
 #[derive(Clone, Debug, Default)]
 pub struct EvalRollouts {
     /// Per code: the rollout buffer (obs, actions, latent, eval rewards ...).
     pub per_code: Vec<Rollout>,
     /// Per code: the classified mode of every row.
     pub predicted: Vec<Vec<usize>>,
+}
+
+impl EvalRollouts {
+    /// Writes the table above to `path` (callers decide about an existing file).
+    pub fn save(&self, path: &std::path::Path, env_id: &str) -> Result<()> {
+        use crate::data::npz::{write_npz, Array};
+        let first = self.per_code.first();
+        let (d, act, ld) = first.map_or((0, 0, 0), |r| (r.obs_dim, r.act_dim, r.latent_dim));
+        let n: usize = self.per_code.iter().map(|r| r.len()).sum();
+        let cat = |f: &dyn Fn(&Rollout) -> &Vec<f32>| {
+            self.per_code
+                .iter()
+                .flat_map(|r| f(r).iter().cloned())
+                .collect::<Vec<f32>>()
+        };
+        let mut m = std::collections::BTreeMap::new();
+        m.insert("obs".into(), Array::f32(vec![n, d], cat(&|r| &r.obs)));
+        m.insert("next_obs".into(), Array::f32(vec![n, d], cat(&|r| &r.next_obs)));
+        m.insert("actions".into(), Array::f32(vec![n, act], cat(&|r| &r.actions)));
+        m.insert("latent".into(), Array::f32(vec![n, ld], cat(&|r| &r.latent)));
+        m.insert("position".into(), Array::f32(vec![n, 2], cat(&|r| &r.positions)));
+        m.insert("eval_reward".into(), Array::f32(vec![n], cat(&|r| &r.eval_reward)));
+        let code = (self.per_code.iter().enumerate())
+            .flat_map(|(j, r)| std::iter::repeat_n(j as i64, r.len()))
+            .collect();
+        m.insert("code".into(), Array::i64(code));
+        let mode = (self.per_code.iter())
+            .flat_map(|r| r.modes.iter().map(|&x| x as i64))
+            .collect();
+        m.insert("mode".into(), Array::i64(mode));
+        let predicted = self.predicted.iter().flatten().map(|&x| x as i64).collect();
+        m.insert("predicted".into(), Array::i64(predicted));
+        let done = (self.per_code.iter())
+            .flat_map(|r| r.episode_end.iter().cloned())
+            .collect();
+        m.insert("done".into(), Array::bool(done));
+        m.insert("n_envs".into(), Array::i64(vec![first.map_or(0, |r| r.n_envs as i64)]));
+        m.insert("env_id".into(), Array::string(env_id));
+        write_npz(path, &m)
+    }
 }
 
 /// Evaluates `policy` with `latent` (its prior is replaced by fixed codes).

@@ -25,7 +25,7 @@ use crate::rng::{child_seed, normal, seeded, Rng};
 
 /// How to train one expert.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ExpertConfig {
     /// PPO settings (defaults: common MuJoCo PPO settings, not the
     /// imitation defaults: 16 envs × 256 steps, 10 epochs of 32 minibatches,

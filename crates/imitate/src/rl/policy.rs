@@ -41,7 +41,7 @@ impl Squash {
 
 /// Shape of the policy.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PolicyConfig {
     /// Hidden widths of the mean network.
     pub hidden: Vec<usize>,

@@ -17,7 +17,7 @@ pub trait LatentSource {
     fn sample(&mut self, env: usize, rng: &mut Rng, out: &mut [f32]);
 }
 
-/// No latent code (plain GAIL, PPO).
+/// No latent code: a policy of the observation alone (experts, task PPO).
 pub struct NoLatent;
 
 impl LatentSource for NoLatent {

@@ -24,7 +24,7 @@ use loss::{clipped_surrogate, explained_variance, normalize};
 /// rates by `factor` if the approximate KL exceeds `2·target`, multiply by it
 /// if below `target/2`, and keep them within `[min_lr, max_lr]`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct KlSchedule {
     /// Adapt the learning rate at all (off: fixed rates).
     pub enabled: bool,
@@ -53,7 +53,7 @@ impl Default for KlSchedule {
 /// PPO hyper-parameters (defaults: the Ess-InfoGAIL authors' settings, except
 /// the env count, which is ours: they use one env).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PpoConfig {
     /// Parallel environments.
     pub n_envs: usize,

@@ -9,8 +9,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::losses::gumbel_softmax;
-use crate::nn::loss::softmax;
+use crate::nn::loss::{log_softmax, softmax};
 use crate::rl::LatentSource;
 use crate::rng::{categorical, gumbel, uniform, Rng};
 
@@ -117,6 +116,70 @@ impl LatentSource for LatentSpace {
         match self.fixed_eps {
             Some(v) => eps.fill(v),
             None => eps.iter_mut().for_each(|e| *e = uniform(rng, -1.0, 1.0)),
+        }
+    }
+}
+
+/// Gumbel-softmax sample (eq. 7): `c = softmax((log softmax(θ) + g) / τ)`.
+pub fn gumbel_softmax(theta: &[f32], gumbel: &[f32], tau: f32, c: &mut [f32]) {
+    let k = theta.len();
+    let mut lp = vec![0.0; k];
+    log_softmax(theta, k, &mut lp);
+    let y: Vec<f32> = (0..k).map(|j| (lp[j] + gumbel[j]) / tau).collect();
+    softmax(&y, k, c);
+}
+
+/// Adds `∂L/∂θ` given `dc = ∂L/∂c` for a sample `c` of [`gumbel_softmax`]
+/// (which depends on θ only through `c` itself and `p = softmax(θ)`).
+pub fn gumbel_softmax_backward(c: &[f32], p: &[f32], dc: &[f32], tau: f32, dtheta: &mut [f32]) {
+    let k = c.len();
+    let dot: f32 = c.iter().zip(dc).map(|(a, b)| a * b).sum();
+    let v: Vec<f32> = (0..k).map(|j| c[j] * (dc[j] - dot)).collect();
+    let sv: f32 = v.iter().sum();
+    for m in 0..k {
+        dtheta[m] += (v[m] - p[m] * sv) / tau;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::loss::tests::check;
+
+    #[test]
+    fn gumbel_softmax_gradient_matches_finite_differences() {
+        let g = [0.3, -1.2, 0.5];
+        let wc = [1.0, -2.0, 0.5];
+        let tau = 0.7;
+        check(&[0.1, 0.4, -0.3], &|theta, grad| {
+            let mut c = [0.0; 3];
+            gumbel_softmax(theta, &g, tau, &mut c);
+            let mut p = [0.0; 3];
+            softmax(theta, 3, &mut p);
+            gumbel_softmax_backward(&c, &p, &wc, tau, grad);
+            c.iter().zip(&wc).map(|(a, b)| a * b).sum()
+        });
+    }
+
+    #[test]
+    fn low_temperature_gumbel_samples_follow_the_prior() {
+        let mut rng = crate::rng::seeded(4);
+        let theta = [0.0f32, 1.0, 2.0];
+        let mut counts = [0usize; 3];
+        for _ in 0..20_000 {
+            let g: Vec<f32> = (0..3).map(|_| crate::rng::gumbel(&mut rng)).collect();
+            let mut c = [0.0; 3];
+            gumbel_softmax(&theta, &g, 0.1, &mut c);
+            let arg = (0..3).max_by(|&a, &b| c[a].total_cmp(&c[b])).unwrap();
+            counts[arg] += 1;
+        }
+        let mut p = [0.0; 3];
+        softmax(&theta, 3, &mut p);
+        for j in 0..3 {
+            assert!(
+                (counts[j] as f32 / 20_000.0 - p[j]).abs() < 0.015,
+                "{counts:?} vs {p:?}"
+            );
         }
     }
 }

@@ -1,0 +1,314 @@
+//! The one adversarial training loop shared by every method (Algorithm 1):
+//!
+//! 1. roll out the policy with latent codes fixed per episode;
+//! 2. `updates` gradient steps of the discriminator body and its heads on
+//!    policy, expert and (if the method draws them) labeled batches, with the
+//!    method's losses ([`super::Method::disc_losses`]);
+//! 3. turn the heads' outputs on the rollout into rewards ([`super::Method::reward`]);
+//! 4. one PPO update (GAE advantages, TD(λ) value targets); a learnable `p(c)`
+//!    takes the surrogate's gradient through the policy input ([`super::prior`]).
+//!
+//! Evaluation, checkpoints and logging are the run wrapper's ([`super::run`]).
+
+use std::time::Instant;
+
+use super::discriminator::SplitPass;
+use super::disc_step::{sample_rows, DiscOpt, DiscStep};
+use super::expert_data::{pairs, ExpertData};
+use super::learner::Learner;
+use super::method::RowHeads;
+use super::prior::PriorTrainer;
+use super::record::{DiscStats, IterRecord, PhaseTimes};
+use super::run::Trainer;
+use super::TrainConfig;
+use crate::data::DemoSet;
+use crate::env::{EnvSpec, VecEnv};
+use crate::error::{Error, Result};
+use crate::metrics::classifier::argmax;
+use crate::nn::loss::{log_softmax, softmax};
+use crate::rl::{Rollout, SkillPrior};
+use crate::rng::{child_seed, seeded, Rng};
+
+/// The loop's state between iterations.
+pub struct AdversarialTrainer {
+    cfg: TrainConfig,
+    learner: Learner,
+    ex: ExpertData,
+    opt: DiscOpt,
+    prior: Option<PriorTrainer>,
+    venv: VecEnv,
+    ro: Rollout,
+    rng: Rng,
+    obs_dim: usize,
+    act_dim: usize,
+    threads: usize,
+}
+
+/// What the discriminator phase leaves for the rest of the iteration.
+struct DiscPhase {
+    stats: DiscStats,
+    /// Mean over updates of `p̄ = mean softmax(Q^c)` on the expert rows (empty without `Q^c`).
+    pbar: Vec<f32>,
+}
+
+impl AdversarialTrainer {
+    /// Networks, optimisers, envs and expert rows for `cfg` on `demos`.
+    pub fn new(
+        cfg: &TrainConfig,
+        make_env: &dyn Fn() -> Result<Box<dyn crate::env::Env>>,
+        demos: &DemoSet,
+        spec: &EnvSpec,
+    ) -> Result<Self> {
+        let mut rng = seeded(cfg.seed);
+        let mut learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
+        learner.ppo.threads = cfg.threads.max(1);
+        let method = learner.method.as_ref().expect("an adversarial method");
+        let parts = method.parts();
+        let ex = ExpertData::new(demos, &parts, &cfg.algo, spec.num_modes)?;
+        if parts.skill_prior == SkillPrior::Empirical {
+            // p(c) = label frequencies, fixed.
+            learner.latent.theta = ex
+                .label_freqs(learner.latent.k)
+                .iter()
+                .map(|p| p.max(1e-6).ln())
+                .collect();
+        }
+        let disc = learner.disc.as_ref().expect("adversarial learners have one");
+        let opt = DiscOpt::new(disc, method.disc());
+        let prior = method
+            .prior(0)
+            .map(|p| PriorTrainer::new(p.lr, learner.latent.k));
+        let envs = (0..cfg.ppo.n_envs)
+            .map(|_| make_env())
+            .collect::<Result<Vec<_>>>()?;
+        let mut venv = VecEnv::new(envs, child_seed(cfg.seed, 1));
+        venv.threads = cfg.env_threads.max(1);
+        let ro = Rollout::new(
+            cfg.ppo.n_envs,
+            cfg.ppo.n_steps,
+            spec.obs_dim,
+            spec.act_dim,
+            learner.latent.k + learner.latent.eps_dim,
+        );
+        Ok(AdversarialTrainer {
+            cfg: cfg.clone(),
+            learner,
+            ex,
+            opt,
+            prior,
+            venv,
+            ro,
+            rng,
+            obs_dim: spec.obs_dim,
+            act_dim: spec.act_dim,
+            threads: cfg.threads.max(1),
+        })
+    }
+
+    /// The discriminator / encoder phase of one iteration (Algorithm 1, lines 4-6).
+    fn update_discriminator(&mut self, it: usize, pi_x: &[f32], codes: &[usize]) -> DiscPhase {
+        let Learner {
+            disc,
+            latent,
+            method,
+            ..
+        } = &mut self.learner;
+        let disc = disc.as_mut().expect("adversarial learner");
+        let method = method.as_mut().expect("adversarial learner");
+        let (parts, cfg) = (method.parts(), method.disc().clone());
+        let (ro, ex, rng) = (&self.ro, &self.ex, &mut self.rng);
+        let w = disc.body.input_dim();
+        let (rows, b, k) = (ro.len(), cfg.batch, latent.k);
+        let e = disc.qe.as_ref().map_or(0, |m| m.output_dim());
+        let labeled = parts.labeled_batch && !ex.lab_y.is_empty();
+        let log_prior: Vec<f32> = latent.probs().iter().map(|p| p.max(1e-12).ln()).collect();
+        let mut stats = DiscStats::default();
+        let mut pbar = vec![0.0f32; if disc.qc.is_some() { k } else { 0 }];
+        let mut probs = vec![0.0f32; b * k];
+        let mut grads = disc.zero_grads();
+        let (mut pass, mut aux) = (SplitPass::default(), SplitPass::default());
+        let (mut x, mut aux_x) = (Vec::new(), Vec::new());
+        let (mut idx_pi, mut idx_u, mut idx_l) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..cfg.updates {
+            // x: [policy b | expert b | labeled b?, w]
+            x.clear();
+            sample_rows(pi_x, w, rows, b, rng, &mut x, &mut idx_pi);
+            sample_rows(&ex.unl, w, ex.n_unl, b, rng, &mut x, &mut idx_u);
+            if labeled {
+                sample_rows(&ex.lab, w, ex.lab_y.len(), b, rng, &mut x, &mut idx_l);
+            } else {
+                idx_l.clear();
+            }
+            let n = x.len() / w;
+            pass.forward(disc, &x, n, self.threads);
+            let step_codes: Vec<usize> = idx_pi.iter().map(|&r| codes[r]).collect();
+            let mut dd = vec![0.0f32; n];
+            let mut dqc = vec![0.0f32; if disc.qc.is_some() { n * k } else { 0 }];
+            let mut dqe = vec![0.0f32; n * e];
+            if disc.qc.is_some() {
+                // Diagnostics of Q^c: accuracy on the policy's codes; p̄ on the expert rows.
+                let hits = pass.qc[..b * k]
+                    .chunks_exact(k)
+                    .zip(&step_codes)
+                    .filter(|(z, &y)| argmax(z) == y)
+                    .count();
+                stats.qc_policy_acc += hits as f32 / b as f32;
+                softmax(&pass.qc[b * k..2 * b * k], k, &mut probs);
+                for row in probs.chunks_exact(k) {
+                    pbar.iter_mut()
+                        .zip(row)
+                        .for_each(|(a, p)| *a += p / (b * cfg.updates) as f32);
+                }
+            }
+            grads.zero();
+            let mut step = DiscStep {
+                disc,
+                cfg: &cfg,
+                pass: &pass,
+                x: &x,
+                b,
+                w,
+                k,
+                idx_pi: &idx_pi,
+                codes: &step_codes,
+                idx_l: &idx_l,
+                ro,
+                latent,
+                log_prior: &log_prior,
+                ex,
+                it,
+                threads: self.threads,
+                rng,
+                dd: &mut dd,
+                dqc: &mut dqc,
+                dqe: &mut dqe,
+                grads: &mut grads,
+                stats: &mut stats,
+                aux: &mut aux,
+                aux_x: &mut aux_x,
+            };
+            method.disc_losses(&mut step);
+            let dqc = disc.qc.is_some().then_some(dqc.as_slice());
+            let dqe = disc.qe.is_some().then_some(dqe.as_slice());
+            pass.backward(disc, Some(&dd), dqc, dqe, &mut grads);
+            self.opt.step(disc, &cfg, &mut grads);
+        }
+        stats.average(cfg.updates);
+        DiscPhase { stats, pbar }
+    }
+
+    /// Fills `ro.rewards` from the discriminator heads (Algorithm 1, the reward of line 7).
+    fn compute_rewards(&mut self, pi_x: &[f32], codes: &[usize]) {
+        let disc = self.learner.disc.as_ref().expect("adversarial learner");
+        let method = self.learner.method.as_ref().expect("adversarial learner");
+        let ro = &mut self.ro;
+        let rows = ro.len();
+        let mut pass = SplitPass::default();
+        pass.forward(disc, pi_x, rows, self.threads);
+        let (k, ld) = (self.learner.latent.k, ro.latent_dim);
+        let e = disc.qe.as_ref().map_or(0, |m| m.output_dim());
+        let mut lp = vec![0.0; k];
+        for r in 0..rows {
+            let z = &ro.latent[r * ld..(r + 1) * ld];
+            let log_qc = if disc.qc.is_some() {
+                log_softmax(&pass.qc[r * k..(r + 1) * k], k, &mut lp);
+                lp[codes[r]]
+            } else {
+                0.0
+            };
+            let eps_error: f32 = (0..e).map(|j| (pass.qe[r * e + j] - z[k + j]).abs()).sum();
+            ro.rewards[r] = method.reward(&RowHeads {
+                d: pass.d[r],
+                log_qc,
+                eps_error,
+                env_reward: ro.env_reward[r],
+            });
+        }
+    }
+}
+
+impl Trainer for AdversarialTrainer {
+    fn iterations(&self) -> usize {
+        self.cfg.iterations()
+    }
+
+    fn iterate(&mut self, it: usize) -> Result<(IterRecord, PhaseTimes)> {
+        let t0 = Instant::now();
+        let l = &mut self.learner;
+        self.ro.collect(
+            &mut self.venv,
+            &mut l.ppo.policy,
+            &mut l.latent,
+            false,
+            &mut self.rng,
+        );
+        let t1 = Instant::now();
+        let ld = self.ro.latent_dim;
+        let codes: Vec<usize> = (0..self.ro.len())
+            .map(|r| l.latent.code_of(&self.ro.latent[r * ld..(r + 1) * ld]))
+            .collect();
+        let parts = l.method.as_ref().expect("adversarial learner").parts();
+        let cond_k = if parts.conditional { l.latent.k } else { 0 };
+        let pi_x = pairs(
+            &self.ro.obs,
+            &self.ro.actions,
+            self.obs_dim,
+            self.act_dim,
+            Some((codes.as_slice(), cond_k)).filter(|_| cond_k > 0),
+        );
+        let phase = self.update_discriminator(it, &pi_x, &codes);
+        self.compute_rewards(&pi_x, &codes);
+        let t2 = Instant::now();
+        let l = &mut self.learner;
+        l.ppo.prepare(&mut self.ro);
+        let learn = l.method.as_ref().expect("adversarial learner").prior(it);
+        let ppo = match (learn, self.prior.as_mut()) {
+            (Some(learn), Some(prior)) => prior.ppo_update(
+                &mut l.ppo,
+                &self.ro,
+                &mut l.latent,
+                self.obs_dim,
+                &learn,
+                &phase.pbar,
+                &mut self.rng,
+            ),
+            _ => l.ppo.update(&self.ro, &mut self.rng, None),
+        };
+        let t3 = Instant::now();
+        let n = self.ro.len();
+        let mut rec = IterRecord {
+            iteration: it,
+            env_steps: (it + 1) * n,
+            reward_mean: self.ro.rewards.iter().sum::<f32>() / n as f32,
+            rollout_eval_reward: self.ro.eval_reward.iter().sum::<f32>() / n as f32,
+            disc: phase.stats,
+            ppo,
+            bc_mse: f32::NAN,
+            ..Default::default()
+        };
+        rec.set_prior(&l.latent.probs());
+        if !rec.reward_mean.is_finite() {
+            return Err(Error::NonFinite(format!(
+                "PPO rewards at iteration {it} (lower the learning rates?)"
+            )));
+        }
+        let times = PhaseTimes {
+            rollout_s: (t1 - t0).as_secs_f64(),
+            disc_s: (t2 - t1).as_secs_f64(),
+            ppo_s: (t3 - t2).as_secs_f64(),
+        };
+        Ok((rec, times))
+    }
+
+    fn learner(&mut self) -> &mut Learner {
+        &mut self.learner
+    }
+
+    fn into_learner(self: Box<Self>) -> Learner {
+        self.learner
+    }
+
+    fn steps_per_iteration(&self) -> usize {
+        self.ro.len()
+    }
+}

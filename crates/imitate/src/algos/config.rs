@@ -1,0 +1,236 @@
+//! The configuration schema of a training run (`RUN_DIR/config.toml`) and the
+//! discriminator settings every adversarial method shares.
+//!
+//! A run's config is read in one way whatever its source: the chosen method's
+//! defaults, overlaid by a file, then by `key=value` assignments, each key
+//! checked against the schema ([`crate::experiment::overrides`]). The method's
+//! own table (`[method]`) holds exactly the fields of that method's config
+//! struct, so `algo` decides what `[method]` may contain.
+
+use serde::{Deserialize, Serialize};
+use toml::{Table, Value};
+
+use super::discriminator::DiscShape;
+use crate::error::{Error, Result};
+use crate::experiment::overrides::{from_table, merge, set, to_table};
+use crate::metrics::{ClassifierConfig, EvalConfig};
+use crate::rl::ppo::PpoConfig;
+
+/// Discriminator / encoder training settings (the authors' defaults), shared
+/// by every adversarial method.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DiscConfig {
+    /// Body shape.
+    pub shape: DiscShape,
+    /// Gradient steps per iteration.
+    pub updates: usize,
+    /// Rows per step from each source (policy, unlabeled expert, labeled expert).
+    pub batch: usize,
+    /// Adam learning rate of the body and the `D` (and `Q^ε`) heads.
+    pub lr: f32,
+    /// Adam learning rate of the `Q^c` head (methods that have one).
+    pub qc_lr: f32,
+    /// Adam weight decay of the `Q^c` head.
+    pub qc_weight_decay: f32,
+    /// Weight of the GAN term `mean(BCE_policy, BCE_expert)`.
+    pub gan_coef: f32,
+    /// Weight of the gradient penalty `E‖∇_x D‖²` on expert data.
+    pub gp_coef: f32,
+    /// Step size σ of the penalty's finite-difference estimate (see `disc_step`).
+    pub gp_sigma: f32,
+    /// Weight of `‖w_D‖²`, the squared weights of the `D` head.
+    pub logit_reg: f32,
+    /// Weight of `‖W‖²` over all weight matrices of the discriminator.
+    pub weight_reg: f32,
+}
+
+impl Default for DiscConfig {
+    fn default() -> Self {
+        DiscConfig {
+            shape: DiscShape::default(),
+            updates: 50,
+            batch: 1000,
+            lr: 5e-3,
+            qc_lr: 1e-2,
+            qc_weight_decay: 1e-3,
+            gan_coef: 20.0,
+            gp_coef: 0.1,
+            gp_sigma: 0.01,
+            logit_reg: 0.25,
+            weight_reg: 5e-4,
+        }
+    }
+}
+
+/// Refuses a negative (or non-finite) weight.
+pub(crate) fn non_negative(field: &str, v: f32) -> Result<()> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::config(field, format!("{v}: must be finite and ≥ 0")))
+    }
+}
+
+/// Refuses any negative (or non-finite) weight of `method.NAME`.
+pub(crate) fn weights(named: &[(&str, f32)]) -> Result<()> {
+    named
+        .iter()
+        .try_for_each(|(n, v)| non_negative(&format!("method.{n}"), *v))
+}
+
+/// Refuses a learning rate or width that is not positive.
+pub(crate) fn positive(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::config(field, format!("{v}: must be finite and > 0")))
+    }
+}
+
+impl DiscConfig {
+    /// Checks ranges (`prefix`: the table the settings sit in).
+    pub fn validate(&self) -> Result<()> {
+        let f = |n: &str| format!("method.disc.{n}");
+        positive(&f("updates"), self.updates as f64)?;
+        positive(&f("batch"), self.batch as f64)?;
+        positive(&f("lr"), self.lr as f64)?;
+        positive(&f("qc_lr"), self.qc_lr as f64)?;
+        positive(&f("gp_sigma"), self.gp_sigma as f64)?;
+        for (n, v) in [
+            ("qc_weight_decay", self.qc_weight_decay),
+            ("gan_coef", self.gan_coef),
+            ("gp_coef", self.gp_coef),
+            ("logit_reg", self.logit_reg),
+            ("weight_reg", self.weight_reg),
+        ] {
+            non_negative(&f(n), v)?;
+        }
+        if self.shape.hidden.contains(&0) {
+            return Err(Error::config(&f("shape.hidden"), "widths must be ≥ 1"));
+        }
+        Ok(())
+    }
+}
+
+/// Everything a training run needs; written to the run directory as `config.toml`.
+///
+/// Build one with [`TrainConfig::for_method`] or read one with
+/// [`TrainConfig::from_toml`]; deserialising the struct directly would fill a
+/// missing `[method]` with another method's defaults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Method name (see [`super::METHODS`]); decides what `[method]` holds.
+    pub algo: String,
+    /// Environment registry name.
+    pub env: String,
+    /// Environment parameters (a table; empty = the env's defaults).
+    pub env_params: serde_json::Map<String, serde_json::Value>,
+    /// Env steps to train for (rounded up to whole PPO iterations).
+    pub total_env_steps: usize,
+    /// Master seed.
+    pub seed: u64,
+    /// Threads for stepping the envs (1: the main thread).
+    pub env_threads: usize,
+    /// Threads for the discriminator's batches and for PPO (the value network
+    /// trains beside the policy). Results depend on this number (the order of
+    /// sums changes) but not on scheduling.
+    pub threads: usize,
+    /// Save a checkpoint every this many iterations (0: only the final one).
+    pub checkpoint_every: usize,
+    /// The method's settings: the fields of its config struct (see its module).
+    pub method: Table,
+    /// PPO settings.
+    pub ppo: PpoConfig,
+    /// Evaluation settings.
+    pub eval: EvalConfig,
+    /// Behaviour-classifier settings.
+    pub classifier: ClassifierConfig,
+}
+
+impl Default for TrainConfig {
+    /// Ess-InfoGAIL on the 2D task for the paper's 2M env steps.
+    fn default() -> Self {
+        Self::for_method("ess-infogail").expect("the default method is registered")
+    }
+}
+
+impl TrainConfig {
+    /// The default config of a method by name.
+    pub fn for_method(algo: &str) -> Result<Self> {
+        Ok(TrainConfig {
+            algo: algo.into(),
+            env: "trajectory2d".into(),
+            env_params: Default::default(),
+            total_env_steps: 2_000_000,
+            seed: 0,
+            env_threads: 1,
+            threads: 2,
+            checkpoint_every: 0,
+            method: (super::entry(algo)?.defaults)(),
+            ppo: PpoConfig::default(),
+            eval: EvalConfig::default(),
+            classifier: ClassifierConfig::default(),
+        })
+    }
+
+    /// A config from an optional base table (a `--config` file, a run's
+    /// `config.toml`) and `key=value` assignments, applied in that order onto
+    /// the defaults of the method they name (`algo` in an assignment wins over
+    /// the file's). Unknown keys and out-of-range values are refused.
+    pub fn build(file: Option<&Table>, sets: &[(String, Value)]) -> Result<Self> {
+        let mut over = file.cloned().unwrap_or_default();
+        for (k, v) in sets.iter().filter(|(k, _)| k == "algo") {
+            over.insert(k.clone(), v.clone());
+        }
+        let algo = match over.get("algo") {
+            None => "ess-infogail".to_string(),
+            Some(Value::String(s)) => s.clone(),
+            Some(v) => return Err(Error::config("algo", format!("{v}: must be a string"))),
+        };
+        let mut t = to_table(&Self::for_method(&algo)?)?;
+        merge(&mut t, &over, "")?;
+        for (k, v) in sets.iter().filter(|(k, _)| k != "algo") {
+            set(&mut t, k, v.clone())?;
+        }
+        let cfg: TrainConfig = from_table(t, "config")?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads a config from TOML text (`what` names the source in errors).
+    pub fn from_toml(text: &str, what: &str) -> Result<Self> {
+        let t: Table =
+            toml::from_str(text).map_err(|e| Error::config(what, e.message().to_string()))?;
+        Self::build(Some(&t), &[])
+    }
+
+    /// Reads a run directory's `config.toml`, as strictly as any other config.
+    pub fn from_run(run: &crate::experiment::RunDir) -> Result<Self> {
+        let (text, path) = run.config_text()?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// Sets one dotted key (`"method.disc.batch"`, `"ppo.n_envs"`), strictly.
+    pub fn set(&mut self, key: &str, value: impl Into<Value>) -> Result<()> {
+        let mut t = to_table(self)?;
+        set(&mut t, key, value.into())?;
+        let cfg: TrainConfig = from_table(t, key)?;
+        cfg.validate()?;
+        *self = cfg;
+        Ok(())
+    }
+
+    /// Checks every section, the method's settings included.
+    pub fn validate(&self) -> Result<()> {
+        self.ppo.validate()?;
+        super::build(self)?;
+        Ok(())
+    }
+
+    /// PPO iterations the run will make.
+    pub fn iterations(&self) -> usize {
+        self.total_env_steps.div_ceil(self.ppo.batch_size()).max(1)
+    }
+}

@@ -1,0 +1,255 @@
+//! One discriminator update and the loss terms methods compose it from.
+//!
+//! The loop samples a batch `x = [policy b | expert b | labeled b?]`, runs the
+//! shared body and heads on it ([`SplitPass`]), and hands a [`DiscStep`] to
+//! the method, which adds the gradients of its terms with respect to the
+//! heads' outputs (`dd`, `dqc`, `dqe`) and, for terms that need passes of
+//! their own, parameter gradients to `grads`. The loop then backpropagates the
+//! head gradients, adds the weight penalties and steps the optimisers.
+//!
+//! The gradient penalty `E‖∇_x D‖²` needs second derivatives, which a
+//! first-order engine does not have. It is estimated instead by random finite
+//! differences: for `δ ~ N(0, σ²I)`, `E_δ[(D(x+δ) - D(x))²] / σ² → ‖∇_x D(x)‖²`
+//! as σ → 0, and the estimate's parameter gradient needs only two ordinary
+//! backward passes.
+
+use rand::Rng as _;
+
+use super::config::DiscConfig;
+use super::discriminator::{DiscGrads, Discriminator, SplitPass};
+use super::expert_data::ExpertData;
+use super::losses::{rim_loss, RimWeights};
+use super::record::DiscStats;
+use crate::nn::loss::{bce_with_logits, l1, softmax_cross_entropy};
+use crate::nn::{Adam, AdamConfig, Mlp};
+use crate::rl::{LatentSpace, Rollout};
+use crate::rng::{normal, Rng};
+
+/// The state of one discriminator update, and the terms a method can add.
+pub struct DiscStep<'a> {
+    /// The discriminator (stepped by the loop after the method's terms).
+    pub disc: &'a Discriminator,
+    /// Its settings.
+    pub cfg: &'a DiscConfig,
+    /// Outputs of the main pass on `x`.
+    pub pass: &'a SplitPass,
+    /// `[n, w]` the batch: `b` policy rows, `b` expert rows (`D`'s real
+    /// side), then `b` labeled rows if the method draws them.
+    pub x: &'a [f32],
+    /// Rows per source.
+    pub b: usize,
+    /// Width of a discriminator input row.
+    pub w: usize,
+    /// Number of skills.
+    pub k: usize,
+    /// Rollout rows of the policy part.
+    pub idx_pi: &'a [usize],
+    /// Codes of the policy part, `[b]`.
+    pub codes: &'a [usize],
+    /// Labeled-set rows of the labeled part (empty if not drawn).
+    pub idx_l: &'a [usize],
+    /// The iteration's rollout.
+    pub ro: &'a Rollout,
+    /// The latent space (with the current `p(c)`).
+    pub latent: &'a LatentSpace,
+    /// `log p(c)`, detached, `[K]`.
+    pub log_prior: &'a [f32],
+    /// The expert rows.
+    pub ex: &'a ExpertData,
+    /// Iteration index.
+    pub it: usize,
+    /// Threads for extra passes.
+    pub threads: usize,
+    /// The run's random stream.
+    pub rng: &'a mut Rng,
+    /// `[n]` gradient w.r.t. `D`'s logits.
+    pub dd: &'a mut [f32],
+    /// `[n, K]` gradient w.r.t. `Q^c`'s logits (empty without the head).
+    pub dqc: &'a mut [f32],
+    /// `[n, eps_dim]` gradient w.r.t. `Q^ε` (empty without the head).
+    pub dqe: &'a mut [f32],
+    /// Parameter gradients of extra passes.
+    pub grads: &'a mut DiscGrads,
+    /// Diagnostics (sums over the updates).
+    pub stats: &'a mut DiscStats,
+    /// A pass for terms that run the discriminator on other inputs.
+    pub aux: &'a mut SplitPass,
+    /// Its input buffer.
+    pub aux_x: &'a mut Vec<f32>,
+}
+
+impl DiscStep<'_> {
+    /// The GAN term: BCE of policy rows against 0 (weighted by
+    /// `policy_share`, Triple-GAIL's ω) and of expert rows against 1.
+    pub fn gan(&mut self, policy_share: f32) {
+        let (b, c) = (self.b, self.cfg);
+        let d = &self.pass.d;
+        let zeros = vec![0.0f32; b];
+        let ones = vec![1.0f32; b];
+        let gl = bce_with_logits(
+            &d[..b],
+            &zeros,
+            0.5 * c.gan_coef * policy_share,
+            &mut self.dd[..b],
+        ) + bce_with_logits(&d[b..2 * b], &ones, 0.5 * c.gan_coef, &mut self.dd[b..2 * b]);
+        self.stats.gan_loss += 0.5 * gl;
+        self.stats.acc_policy += d[..b].iter().filter(|&&v| v < 0.0).count() as f32 / b as f32;
+        self.stats.acc_expert += d[b..2 * b].iter().filter(|&&v| v > 0.0).count() as f32 / b as f32;
+    }
+
+    /// `Q^ε`: L1 regression of the policy rows' shifting variable ε.
+    pub fn eps_regression(&mut self, coef: f32) {
+        let (b, k, ld) = (self.b, self.k, self.ro.latent_dim);
+        let e = self.latent.eps_dim;
+        let eps: Vec<f32> = self
+            .idx_pi
+            .iter()
+            .flat_map(|&r| self.ro.latent[r * ld + k..r * ld + k + e].iter().cloned())
+            .collect();
+        self.stats.eps_l1 += l1(&self.pass.qe[..b * e], &eps, coef, &mut self.dqe[..b * e]);
+    }
+
+    /// `Q^c` as a posterior on policy rows: cross-entropy with their code (InfoGAIL).
+    pub fn qc_posterior(&mut self, coef: f32) {
+        let (b, k) = (self.b, self.k);
+        softmax_cross_entropy(&self.pass.qc[..b * k], self.codes, k, coef, &mut self.dqc[..b * k]);
+    }
+
+    /// `Q^c` supervised on the labeled rows (L_IS¹; ACGAIL's auxiliary classifier).
+    pub fn qc_supervised(&mut self, coef: f32) {
+        let (b, k) = (self.b, self.k);
+        let y: Vec<usize> = self.idx_l.iter().map(|&i| self.ex.lab_y[i]).collect();
+        let z = &self.pass.qc[2 * b * k..3 * b * k];
+        softmax_cross_entropy(z, &y, k, coef, &mut self.dqc[2 * b * k..3 * b * k]);
+        let hits = z
+            .chunks_exact(k)
+            .zip(&y)
+            .filter(|(z, &y)| crate::metrics::classifier::argmax(z) == y)
+            .count();
+        self.stats.qc_labeled_acc += hits as f32 / b as f32;
+    }
+
+    /// RIM with the label prior on the expert rows (eq. 8), weights `w`.
+    pub fn rim(&mut self, w: RimWeights) {
+        let (b, k) = (self.b, self.k);
+        let t = rim_loss(
+            &self.pass.qc[b * k..2 * b * k],
+            k,
+            self.log_prior,
+            w,
+            1.0,
+            &mut self.dqc[b * k..2 * b * k],
+        );
+        self.stats.rim_cond_entropy += t.cond_entropy;
+    }
+
+    /// The gradient penalty on the expert rows, by finite differences along a
+    /// random δ (see the module docs).
+    pub fn gradient_penalty(&mut self) {
+        let (b, w, c) = (self.b, self.w, self.cfg);
+        if c.gp_coef <= 0.0 {
+            return;
+        }
+        noisy_copy(&self.x[b * w..2 * b * w], c.gp_sigma, self.rng, self.aux_x);
+        self.aux.forward(self.disc, self.aux_x, b, self.threads);
+        let s2 = c.gp_sigma * c.gp_sigma;
+        let mut dd2 = vec![0.0; b];
+        let mut pen = 0.0;
+        for i in 0..b {
+            let diff = self.aux.d[i] - self.pass.d[b + i];
+            pen += diff * diff / s2;
+            let g = c.gp_coef * 2.0 * diff / (s2 * b as f32);
+            dd2[i] = g;
+            self.dd[b + i] -= g;
+        }
+        self.stats.grad_penalty += pen / b as f32;
+        self.aux.backward(self.disc, Some(&dd2), None, None, self.grads);
+    }
+}
+
+/// Appends `b` rows drawn uniformly (with replacement) from `src: [n_src, w]`
+/// to `out`; their indices go to `idx`.
+pub fn sample_rows(
+    src: &[f32],
+    w: usize,
+    n_src: usize,
+    b: usize,
+    rng: &mut Rng,
+    out: &mut Vec<f32>,
+    idx: &mut Vec<usize>,
+) {
+    idx.clear();
+    for _ in 0..b {
+        let i = rng.gen_range(0..n_src);
+        idx.push(i);
+        out.extend_from_slice(&src[i * w..(i + 1) * w]);
+    }
+}
+
+/// `out = src + N(0, sigma²)` element-wise.
+pub fn noisy_copy(src: &[f32], sigma: f32, rng: &mut Rng, out: &mut Vec<f32>) {
+    out.clear();
+    out.extend(src.iter().map(|v| v + sigma * normal(rng)));
+}
+
+/// Optimisers of the discriminator parts: one Adam for the body, `D` and
+/// `Q^ε`, and the `Q^c` head's own (the authors' learning rate 1e-2 and
+/// weight decay 1e-3). The body takes the summed gradient of all heads' losses.
+pub struct DiscOpt {
+    body: Adam,
+    d: Adam,
+    qc: Option<Adam>,
+    qe: Option<Adam>,
+}
+
+impl DiscOpt {
+    /// Fresh optimisers for `disc`.
+    pub fn new(disc: &Discriminator, c: &DiscConfig) -> Self {
+        let a = AdamConfig::lr(c.lr);
+        let q = AdamConfig {
+            lr: c.qc_lr,
+            weight_decay: c.qc_weight_decay,
+            ..Default::default()
+        };
+        DiscOpt {
+            body: Adam::new(a, disc.body.num_params()),
+            d: Adam::new(a, disc.d.num_params()),
+            qc: disc.qc.as_ref().map(|m| Adam::new(q, m.num_params())),
+            qe: disc.qe.as_ref().map(|m| Adam::new(a, m.num_params())),
+        }
+    }
+
+    /// The weight penalties of `c`, then one step of every part.
+    pub fn step(&mut self, disc: &mut Discriminator, c: &DiscConfig, g: &mut DiscGrads) {
+        l2_weights(&disc.body, c.weight_reg, &mut g.body);
+        l2_weights(&disc.d, c.weight_reg + c.logit_reg, &mut g.d);
+        if let Some(q) = &disc.qc {
+            l2_weights(q, c.weight_reg, &mut g.qc);
+        }
+        if let Some(q) = &disc.qe {
+            l2_weights(q, c.weight_reg, &mut g.qe);
+        }
+        self.body.step(&mut disc.body.params, &g.body);
+        self.d.step(&mut disc.d.params, &g.d);
+        if let (Some(o), Some(m)) = (&mut self.qc, &mut disc.qc) {
+            o.step(&mut m.params, &g.qc);
+        }
+        if let (Some(o), Some(m)) = (&mut self.qe, &mut disc.qe) {
+            o.step(&mut m.params, &g.qe);
+        }
+    }
+}
+
+/// Adds `2·coef·W` to the gradient of every weight matrix of `m`.
+fn l2_weights(m: &Mlp, coef: f32, g: &mut [f32]) {
+    if coef == 0.0 {
+        return;
+    }
+    for l in 0..m.num_layers() {
+        let r = m.weight_range(l);
+        g[r.clone()]
+            .iter_mut()
+            .zip(&m.params[r])
+            .for_each(|(g, w)| *g += 2.0 * coef * w);
+    }
+}

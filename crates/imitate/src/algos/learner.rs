@@ -1,0 +1,113 @@
+//! The networks of a run, assembled from its config, and their checkpoints.
+
+use super::discriminator::Discriminator;
+use super::{Algo, TrainConfig};
+use crate::error::{Error, Result};
+use crate::nn::TensorStore;
+use crate::rl::ppo::Ppo;
+use crate::rl::{LatentSource, LatentSpace, SkillPrior};
+use crate::rng::Rng;
+
+/// Networks of a trained method.
+pub struct Learner {
+    /// Policy and value.
+    pub ppo: Ppo,
+    /// Discriminator and encoders (`None`: behaviour cloning).
+    pub disc: Option<Discriminator>,
+    /// Latent space (with the learned `p(c)`).
+    pub latent: LatentSpace,
+    /// The method (with networks of its own); `None`: behaviour cloning.
+    pub method: Option<Box<dyn super::Method>>,
+}
+
+impl Learner {
+    /// Fresh networks for `cfg` on an env with these sizes. The random
+    /// stream is consumed in a fixed order: policy and value, discriminator,
+    /// then the method's own networks.
+    pub fn new(
+        cfg: &TrainConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        num_modes: usize,
+        rng: &mut Rng,
+    ) -> Result<Self> {
+        match super::build(cfg)? {
+            Algo::Adversarial(mut method) => {
+                let parts = method.parts();
+                let latent =
+                    LatentSpace::new(parts.skill_prior, num_modes, parts.eps_dim, parts.gumbel_tau);
+                let mut ppo_cfg = cfg.ppo.clone();
+                ppo_cfg.entropy_coef += parts.entropy_bonus;
+                let ppo = Ppo::new(ppo_cfg, obs_dim + latent.dim(), act_dim, rng)?;
+                let qc = if parts.qc_head { num_modes } else { 0 };
+                let cond = if parts.conditional { latent.k } else { 0 };
+                let disc = Discriminator::new(
+                    obs_dim + act_dim + cond,
+                    qc,
+                    parts.eps_dim,
+                    &method.disc().shape,
+                    rng,
+                )?;
+                method.build(obs_dim + act_dim, num_modes, rng)?;
+                Ok(Learner {
+                    ppo,
+                    disc: Some(disc),
+                    latent,
+                    method: Some(method),
+                })
+            }
+            Algo::Bc(_) => {
+                let latent = LatentSpace::new(SkillPrior::Uniform, num_modes, 0, 0.1);
+                let ppo = Ppo::new(cfg.ppo.clone(), obs_dim + latent.dim(), act_dim, rng)?;
+                Ok(Learner {
+                    ppo,
+                    disc: None,
+                    latent,
+                    method: None,
+                })
+            }
+        }
+    }
+
+    /// All tensors in one store (`policy.*`, `value.*`, `disc.*`, `prior.theta`,
+    /// and the method's own), with the algo and the config as metadata.
+    pub fn to_store(&self, cfg: &TrainConfig) -> Result<TensorStore> {
+        let mut st = TensorStore::default();
+        self.ppo.save_into(&mut st);
+        if let Some(d) = &self.disc {
+            d.save_into(&mut st);
+        }
+        if let Some(m) = &self.method {
+            m.save_into(&mut st);
+        }
+        if !self.latent.theta.is_empty() {
+            st.insert(
+                "prior.theta",
+                vec![self.latent.theta.len()],
+                &self.latent.theta,
+            );
+        }
+        st.metadata.insert("algo".into(), cfg.algo.clone());
+        let json = serde_json::to_string(cfg).map_err(|e| Error::config("config", e.to_string()))?;
+        st.metadata.insert("config".into(), json);
+        Ok(st)
+    }
+
+    /// Restores the tensors of [`Learner::to_store`].
+    pub fn load(&mut self, st: &TensorStore) -> Result<()> {
+        self.ppo.load_from(st)?;
+        if let Some(d) = &mut self.disc {
+            d.load_from(st)?;
+        }
+        if let Some(m) = &mut self.method {
+            m.load_from(st)?;
+        }
+        if !self.latent.theta.is_empty() {
+            let k = self.latent.theta.len();
+            self.latent
+                .theta
+                .copy_from_slice(st.get("prior.theta", &[k])?);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,82 @@
+//! The learnable skill distribution `p(c) = softmax(θ)` of Ess-InfoGAIL and
+//! Elastic-InfoGAIL.
+//!
+//! The code `c` is a Gumbel-softmax sample of `p(c)` fed to the policy, so the
+//! PPO surrogate has a gradient with respect to θ: back through the policy's
+//! input (PPO's input-gradient hook) and through the sample
+//! ([`gumbel_softmax_backward`]). Ess-InfoGAIL adds the gradient of the RIM
+//! prior term `w·(-Σ p̄ log p(c))`, `w·(p(c) − p̄)`, which pulls `p(c)` toward
+//! `Q^c`'s label estimate `p̄` on the unlabeled data (eq. 9 minimises L_RIM
+//! over `p(c)` too).
+
+use crate::nn::{Adam, AdamConfig};
+use crate::rl::latent::gumbel_softmax_backward;
+use crate::rl::ppo::{Ppo, PpoStats};
+use crate::rl::{LatentSpace, Rollout};
+use crate::rng::Rng;
+
+/// How `p(c)` learns in one iteration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PriorLearning {
+    /// Adam learning rate of θ.
+    pub lr: f32,
+    /// Take the surrogate's gradient in the first PPO epoch only (the authors' choice).
+    pub first_epoch_only: bool,
+    /// Weight `w` of the RIM prior term this iteration (`None`: not used).
+    pub rim_weight: Option<f32>,
+}
+
+/// θ's optimiser.
+pub struct PriorTrainer {
+    opt: Adam,
+}
+
+impl PriorTrainer {
+    /// An optimiser for `k` logits.
+    pub fn new(lr: f32, k: usize) -> Self {
+        PriorTrainer {
+            opt: Adam::new(AdamConfig::lr(lr), k),
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    /// One PPO update that also steps θ; `pbar: [K]` is `Q^c`'s mean label
+    /// distribution on the unlabeled expert data this iteration (empty: none).
+    pub fn ppo_update(
+        &mut self,
+        ppo: &mut Ppo,
+        ro: &Rollout,
+        latent: &mut LatentSpace,
+        obs_dim: usize,
+        learn: &PriorLearning,
+        pbar: &[f32],
+        rng: &mut Rng,
+    ) -> PpoStats {
+        let (k, tau, ld) = (latent.k, latent.tau, ro.latent_dim);
+        let p = latent.probs();
+        let inp = ro.input_dim();
+        let mut dtheta = vec![0.0f32; k];
+        let only_first = learn.first_epoch_only;
+        // ∂L/∂input of each minibatch row -> its code's slice -> θ.
+        let mut hook = |epoch: usize, idx: &[usize], dx: &[f32]| {
+            if only_first && epoch > 0 {
+                return;
+            }
+            for (j, &r) in idx.iter().enumerate() {
+                let c = &ro.latent[r * ld..r * ld + k];
+                let dc = &dx[j * inp + obs_dim..j * inp + obs_dim + k];
+                gumbel_softmax_backward(c, &p, dc, tau, &mut dtheta);
+            }
+        };
+        let stats = ppo.update(ro, rng, Some(&mut hook));
+        if let (Some(w), false) = (learn.rim_weight, pbar.is_empty()) {
+            // ∂/∂θ of w·(-Σ p̄ log softmax(θ)) = w·(p(c) - p̄)
+            dtheta
+                .iter_mut()
+                .zip(p.iter().zip(pbar))
+                .for_each(|(g, (p, q))| *g += w * (p - q));
+        }
+        self.opt.step(&mut latent.theta, &dtheta);
+        stats
+    }
+}

@@ -1,0 +1,128 @@
+//! The run wrapper every trainer shares: it steps a [`Trainer`] and stacks
+//! around it what a run needs — evaluation on its schedule, `metrics.csv`,
+//! checkpoints, the summary and progress reports — so the adversarial loop
+//! and behaviour cloning write the same files.
+
+use std::time::Instant;
+
+use super::adversarial::AdversarialTrainer;
+use super::bc::BcTrainer;
+use super::learner::Learner;
+use super::record::{IterRecord, PhaseTimes, TrainSummary};
+use super::{Algo, TrainConfig};
+use crate::data::DemoSet;
+use crate::env::Env;
+use crate::error::Result;
+use crate::experiment::RunDir;
+use crate::metrics::{evaluate, BehaviourClassifier};
+use crate::rng::child_seed;
+
+/// A training procedure, one iteration at a time.
+pub trait Trainer {
+    /// Iterations of the run.
+    fn iterations(&self) -> usize;
+    /// Env steps per iteration (0: no env interaction).
+    fn steps_per_iteration(&self) -> usize;
+    /// One iteration: its record (without evaluation or wall time) and the
+    /// time of its phases.
+    fn iterate(&mut self, it: usize) -> Result<(IterRecord, PhaseTimes)>;
+    /// The networks.
+    fn learner(&mut self) -> &mut Learner;
+    /// The networks, at the end.
+    fn into_learner(self: Box<Self>) -> Learner;
+}
+
+/// What [`train`] reports after each iteration.
+pub struct Progress<'a> {
+    /// The iteration's record.
+    pub record: &'a IterRecord,
+    /// Total iterations of the run.
+    pub iterations: usize,
+}
+
+/// Whether an evaluation is due after `env_steps` (the last iteration always).
+fn eval_due(last: bool, every: usize, env_steps: usize, per_iteration: usize) -> bool {
+    last || (every > 0 && env_steps / every > env_steps.saturating_sub(per_iteration) / every)
+}
+
+/// Trains `cfg.algo` on `demos`. With a `classifier`, evaluates at the
+/// configured interval and at the end; with a `run` directory, logs metrics
+/// and writes checkpoints and the summary there.
+pub fn train(
+    cfg: &TrainConfig,
+    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
+    demos: &DemoSet,
+    mut classifier: Option<&mut BehaviourClassifier>,
+    mut run: Option<&mut RunDir>,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<(TrainSummary, Learner)> {
+    let start = Instant::now();
+    cfg.validate()?;
+    let spec = make_env()?.spec().clone();
+    demos.check_env(
+        demos
+            .source
+            .as_deref()
+            .unwrap_or(std::path::Path::new("<demonstrations>")),
+        &spec,
+    )?;
+    let mut trainer: Box<dyn Trainer> = match super::build(cfg)? {
+        Algo::Adversarial(_) => Box::new(AdversarialTrainer::new(cfg, make_env, demos, &spec)?),
+        Algo::Bc(bc) => Box::new(BcTrainer::new(cfg, bc, demos, &spec)?),
+    };
+    let iterations = trainer.iterations();
+    let per_it = trainer.steps_per_iteration();
+    let mut summary = TrainSummary::start(&cfg.algo, &spec.id, classifier.as_deref());
+    for it in 0..iterations {
+        let (mut rec, times) = trainer.iterate(it)?;
+        summary.rollout_s += times.rollout_s;
+        summary.disc_s += times.disc_s;
+        summary.ppo_s += times.ppo_s;
+        let last = it + 1 == iterations;
+        if let (Some(clf), true) = (
+            classifier.as_deref_mut(),
+            eval_due(last, cfg.eval.every_env_steps, rec.env_steps, per_it),
+        ) {
+            let te = Instant::now();
+            let l = trainer.learner();
+            rec.eval = Some(evaluate(
+                make_env,
+                &mut l.ppo.policy,
+                &l.latent,
+                clf,
+                &cfg.eval,
+                child_seed(cfg.seed, 2),
+                None,
+            )?);
+            summary.eval_s += te.elapsed().as_secs_f64();
+        }
+        rec.wall_s = start.elapsed().as_secs_f64();
+        if let Some(rd) = run.as_deref_mut() {
+            rd.log(&rec.row())?;
+            if cfg.checkpoint_every > 0 && (it + 1) % cfg.checkpoint_every == 0 {
+                trainer
+                    .learner()
+                    .to_store(cfg)?
+                    .save(&rd.checkpoint(&format!("iter{:05}", it + 1)))?;
+            }
+        }
+        if rec.eval.is_some() {
+            summary.eval = rec.eval.clone();
+        }
+        progress(&Progress {
+            record: &rec,
+            iterations,
+        });
+        summary.env_steps = rec.env_steps;
+        summary.iterations = it + 1;
+    }
+    summary.wall_s = start.elapsed().as_secs_f64();
+    summary.env_steps_per_s = summary.env_steps as f64 / summary.wall_s;
+    let learner = trainer.into_learner();
+    summary.prior = learner.latent.probs();
+    if let Some(rd) = run {
+        learner.to_store(cfg)?.save(&rd.checkpoint("final"))?;
+        rd.write_summary(&summary)?;
+    }
+    Ok((summary, learner))
+}
