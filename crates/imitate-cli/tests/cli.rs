@@ -97,6 +97,11 @@ fn demos_train_eval_round_trip() {
     }
     let (ok, log) = imitate(d, &["plot", "run"]);
     assert!(!ok && log.contains("--force"), "{log}");
+    // A run's config.toml is read as strictly as a --config file.
+    let cfg = std::fs::read_to_string(d.join("run/config.toml")).unwrap();
+    std::fs::write(d.join("run/config.toml"), format!("thread = 2\n{cfg}")).unwrap();
+    let (ok, log) = imitate(d, &["eval", "run", "--force"]);
+    assert!(!ok && log.contains("thread") && log.contains("config.toml"), "{log}");
 }
 
 #[test]

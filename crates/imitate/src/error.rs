@@ -62,7 +62,7 @@ impl Error {
             source,
         }
     }
-    pub(crate) fn format(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {
+    pub fn format(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {
         Error::Format {
             path: path.into(),
             msg: msg.into(),

@@ -5,7 +5,12 @@
 //!
 //! The modules follow the nouns of the Ess-InfoGAIL paper: [`env`] (tasks with
 //! behaviour modes), [`data`] (demonstrations), [`nn`] (networks), [`rl`]
-//! (PPO), and [`experiment`] (configs and run directories).
+//! (latent codes, rollouts, PPO), [`algos`] (the methods, their shared loop and
+//! the run's config schema), [`metrics`] (the paper's evaluation) and
+//! [`experiment`] (run directories and strict settings trees).
+//!
+//! Layers import downwards only: `nn`, `env`, `data` < `rl` < `metrics` <
+//! `algos`; `experiment` holds what any layer may use to write files.
 
 pub mod algos;
 pub mod data;

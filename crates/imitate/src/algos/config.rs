@@ -201,9 +201,8 @@ impl TrainConfig {
 
     /// Reads a config from TOML text (`what` names the source in errors).
     pub fn from_toml(text: &str, what: &str) -> Result<Self> {
-        let t: Table =
-            toml::from_str(text).map_err(|e| Error::config(what, e.message().to_string()))?;
-        Self::build(Some(&t), &[])
+        let t: Table = toml::from_str(text).map_err(|e| Error::format(what, e.message()))?;
+        Self::build(Some(&t), &[]).map_err(|e| Error::format(what, e.to_string()))
     }
 
     /// Reads a run directory's `config.toml`, as strictly as any other config.

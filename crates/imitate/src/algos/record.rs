@@ -150,9 +150,9 @@ pub struct TrainSummary {
     pub env_steps: usize,
     /// Iterations (behaviour cloning: epochs).
     pub iterations: usize,
-    /// Wall-clock seconds of training, from the first iteration to the final
-    /// checkpoint, evaluations included; the behaviour classifier and the
-    /// demonstrations are made before and are not counted.
+    /// Wall-clock seconds of the training call (`algos::train`): its setup, every
+    /// iteration and evaluation, up to the final checkpoint (not included); the
+    /// behaviour classifier and the demonstrations are made before and not counted.
     pub wall_s: f64,
     /// `env_steps / wall_s`.
     pub env_steps_per_s: f64,
