@@ -1,5 +1,5 @@
 """Steps/s of Python gymnasium v5 on the four MuJoCo tasks (one env, random actions, auto-reset),
-the reference for `cargo bench -p imitate-mujoco --bench envs`.
+the reference for `cargo bench -p imitate --features mujoco --bench mujoco_envs`.
 
     /tmp/gymvenv/bin/python scripts/bench_gymnasium.py   # venv as in record_gym_fixture.py
 """

@@ -1,7 +1,6 @@
 //! `imitate`: multi-modal adversarial imitation learning from the command line.
 
 mod commands;
-mod envs;
 mod ui;
 
 use clap::{Parser, Subcommand};

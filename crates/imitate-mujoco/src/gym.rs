@@ -7,7 +7,7 @@
 
 use std::sync::OnceLock;
 
-use imitate::{Error, Result};
+use crate::{Error, Result};
 
 use crate::sim::{shared, SharedModel, Sim};
 

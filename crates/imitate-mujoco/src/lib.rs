@@ -1,23 +1,17 @@
-//! MuJoCo environments for imitate: the paper's multi-goal Reacher (6 targets),
-//! Pusher (6 goals), Walker2d and Humanoid (run forward / run backward /
-//! balance), on the real MuJoCo 3.17.0 engine with gymnasium's v5 model files.
+//! Real MuJoCo 3.17.0 for imitate: the gymnasium v5 Reacher, Pusher, Walker2d
+//! and Humanoid physics, step for step (checked against recorded gymnasium
+//! values to 1e-9), on one model shared by all envs and threads.
 //!
-//! - [`gym`]: the gymnasium v5 tasks step for step (checked against recorded
-//!   gymnasium values to 1e-9).
-//! - [`multigoal`]: the multi-mode tasks of the paper on top, implementing
-//!   [`imitate::env::Env`].
-//! - [`sim`]: one model shared by all envs and threads, one `MjData` per env.
+//! - [`gym`]: the gymnasium v5 tasks.
+//! - [`sim`]: one model per process, one `MjData` per env.
+//!
+//! The paper's multi-mode tasks on top of these (`reacher6`, `pusher6`,
+//! `walker2d`, `humanoid`) are `imitate::env::mujoco`, behind the `mujoco`
+//! feature of the `imitate` library. This crate's build script obtains the
+//! native library.
 
+pub mod error;
 pub mod gym;
-pub mod multigoal;
 pub mod sim;
 
-pub use multigoal::{make, MultiGoalEnv, MUJOCO_ENVS};
-
-/// Builds a MuJoCo env as a boxed [`imitate::env::Env`].
-pub fn make_boxed(
-    name: &str,
-    params: Option<&serde_json::Value>,
-) -> imitate::Result<Box<dyn imitate::env::Env>> {
-    Ok(Box::new(make(name, params)?))
-}
+pub use error::{Error, Result};

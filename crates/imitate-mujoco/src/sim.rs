@@ -10,7 +10,7 @@ use std::sync::{Arc, OnceLock};
 
 use mujoco_rs::prelude::*;
 
-use imitate::{Error, Result};
+use crate::{Error, Result};
 
 /// A compiled model, shared by every [`Sim`] of that model.
 pub type SharedModel = Arc<MjModel>;
@@ -27,8 +27,8 @@ pub(crate) fn shared(
             .map_err(|e| e.to_string())
     })
     .clone()
-    .map_err(|why| Error::Env {
-        env: name.to_string(),
+    .map_err(|why| Error::Model {
+        model: name.to_string(),
         why,
     })
 }
@@ -59,8 +59,8 @@ impl Sim {
     pub fn body(&self, name: &str) -> Result<usize> {
         self.model()
             .name_to_id(MjtObjBase::mjOBJ_BODY, name)
-            .ok_or_else(|| Error::Env {
-                env: "mujoco".into(),
+            .ok_or_else(|| Error::Model {
+                model: "mujoco".into(),
                 why: format!("the model has no body named `{name}`"),
             })
     }

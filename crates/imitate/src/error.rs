@@ -52,6 +52,24 @@ pub enum Error {
     Exists(PathBuf),
 }
 
+#[cfg(feature = "mujoco")]
+impl From<imitate_mujoco::Error> for Error {
+    fn from(e: imitate_mujoco::Error) -> Self {
+        match e {
+            imitate_mujoco::Error::Model { model, why } => Error::Env { env: model, why },
+            imitate_mujoco::Error::Shape {
+                what,
+                expected,
+                got,
+            } => Error::Shape {
+                what,
+                expected,
+                got,
+            },
+        }
+    }
+}
+
 /// Shorthand used throughout the crate.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 

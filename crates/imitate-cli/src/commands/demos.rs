@@ -48,9 +48,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .unwrap_or_else(|| PathBuf::from(format!("demos/{}.npz", a.env.env)));
     imitate::experiment::ensure_free(&out, a.force)?;
     let params = super::env_params(&a.env.env_param)?;
-    let make = crate::envs::factory(&a.env.env, &params)?;
+    let make = imitate::env::factory(&a.env.env, &params)?;
     let mut env = make()?;
-    let mut expert = crate::envs::expert(env.spec(), a.experts.as_deref())?;
+    let mut expert = imitate::rl::expert::demonstrator(env.spec(), a.experts.as_deref())?;
     let (per_mode, label_fraction) = imitate::data::build::paper_demo_sizes(&a.env.env);
     let cfg = DemoConfig {
         per_mode: a.per_mode.unwrap_or(per_mode),

@@ -50,11 +50,11 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     if let Some(n) = a.env_steps {
         cfg.total_env_steps = n;
     }
-    let make = crate::envs::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
+    let make = imitate::env::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
     let dir = a
         .out
         .clone()
-        .unwrap_or_else(|| crate::envs::default_expert_dir(&a.env.env));
+        .unwrap_or_else(|| imitate::rl::expert::default_expert_dir(&a.env.env));
     if a.eval_only {
         let mut env = make()?;
         let ev = imitate::rl::expert::evaluate_stored(&dir, env.as_mut(), a.mode, 20, a.seed)?;

@@ -13,7 +13,7 @@ use anyhow::Result;
 /// `imitate list`.
 pub fn list() -> Result<()> {
     println!("environments:");
-    for n in crate::envs::names() {
+    for n in imitate::env::names() {
         println!("  {n}");
     }
     println!("methods (--algo):");
@@ -71,7 +71,7 @@ pub fn load_run(run_dir: &std::path::Path, checkpoint: &str) -> Result<LoadedRun
     use anyhow::Context;
     let dir = imitate::experiment::RunDir::open(run_dir)?;
     let cfg = imitate::algos::TrainConfig::from_run(&dir)?;
-    let make = crate::envs::factory(&cfg.env, &cfg.env_params)?;
+    let make = imitate::env::factory(&cfg.env, &cfg.env_params)?;
     let spec = make()?.spec().clone();
     let ck = dir.checkpoint(checkpoint);
     let store = imitate::nn::TensorStore::load(&ck)

@@ -78,7 +78,7 @@ fn expert_paths(
     episodes: usize,
 ) -> Result<Option<Paths>> {
     let mut env = make()?;
-    let Ok(mut ex) = crate::envs::expert(env.spec(), None) else {
+    let Ok(mut ex) = imitate::rl::expert::demonstrator(env.spec(), None) else {
         return Ok(None);
     };
     let spec = env.spec().clone();

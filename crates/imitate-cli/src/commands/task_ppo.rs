@@ -25,7 +25,7 @@ pub struct Args {
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let cfg: PpoConfig = imitate::experiment::overrides::apply(&PpoConfig::default(), &a.set)?;
-    let make = crate::envs::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
+    let make = imitate::env::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
     let pb = ui.bar(a.iterations as u64, "ppo");
     let t = std::time::Instant::now();
     let mut last = 0.0;

@@ -99,7 +99,7 @@ pub fn config(a: &Args) -> Result<TrainConfig> {
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let mut cfg = config(&a)?;
-    let make = crate::envs::factory(&cfg.env, &cfg.env_params)?;
+    let make = imitate::env::factory(&cfg.env, &cfg.env_params)?;
     let spec = make()?.spec().clone();
     // Record the env's full parameters so the run is reproducible from config.toml alone.
     if let serde_json::Value::Object(p) = &spec.params {
@@ -123,7 +123,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         Some(d) => d,
         None => {
             let mut env = make()?;
-            let mut ex = crate::envs::expert(&spec, None).context("no --demos given")?;
+            let mut ex = imitate::rl::expert::demonstrator(&spec, None).context("no --demos given")?;
             let set = build_demo_set(
                 env.as_mut(),
                 ex.as_mut(),

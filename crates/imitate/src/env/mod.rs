@@ -6,6 +6,8 @@
 //! the step *for the current mode*, which is what the paper's per-mode task
 //! reward averages. [`Expert`]s produce the demonstrations.
 
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
 pub mod trajectory2d;
 pub mod vec_env;
 
@@ -87,12 +89,26 @@ pub trait Expert: Send {
     fn act(&mut self, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]);
 }
 
-/// Names the core registry knows (the MuJoCo crate adds its own).
+/// The envs that need no native library.
 pub const CORE_ENVS: &[&str] = &["trajectory2d", "trajectory2d-code"];
 
-/// Builds a core environment with its default parameters by name; `params`
-/// (JSON, may be partial) overrides fields.
+/// Every env the registry knows: the core ones and, with the `mujoco`
+/// feature, `reacher6`, `pusher6`, `walker2d`, `humanoid`.
+pub fn names() -> Vec<&'static str> {
+    #[allow(unused_mut)]
+    let mut v = CORE_ENVS.to_vec();
+    #[cfg(feature = "mujoco")]
+    v.extend_from_slice(mujoco::MUJOCO_ENVS);
+    v
+}
+
+/// Builds an environment of the registry by name with its default
+/// parameters; `params` (JSON, may be partial) overrides fields.
 pub fn make(name: &str, params: Option<&serde_json::Value>) -> Result<Box<dyn Env>> {
+    #[cfg(feature = "mujoco")]
+    if mujoco::MUJOCO_ENVS.contains(&name) {
+        return Ok(Box::new(mujoco::make(name, params)?));
+    }
     match name {
         "trajectory2d" | "trajectory2d-code" => {
             let base = if name == "trajectory2d" {
@@ -104,9 +120,22 @@ pub fn make(name: &str, params: Option<&serde_json::Value>) -> Result<Box<dyn En
         }
         other => Err(Error::UnknownEnv {
             name: other.to_string(),
-            known: CORE_ENVS.join(", "),
+            known: names().join(", "),
         }),
     }
+}
+
+/// A factory of identical envs for `name` with `params` (a JSON table, may be
+/// empty). One env is built at once, so that a bad name or parameter fails
+/// here, with its message.
+pub fn factory(
+    name: &str,
+    params: &serde_json::Map<String, serde_json::Value>,
+) -> Result<EnvFactory> {
+    let p = (!params.is_empty()).then(|| serde_json::Value::Object(params.clone()));
+    make(name, p.as_ref())?;
+    let name = name.to_string();
+    Ok(Box::new(move || make(&name, p.as_ref())))
 }
 
 /// The scripted expert of a core environment.

@@ -368,6 +368,41 @@ impl Expert for PolicyExpert {
     }
 }
 
+/// Standard deviation of the noise stored experts act with in demonstrations
+/// (the authors': `tanh(mean) + N(0, 0.1²)`).
+pub const EXPERT_NOISE: f32 = 0.1;
+
+/// Where `imitate expert` puts an env's experts by default: `experts/ENV`.
+pub fn default_expert_dir(env: &str) -> std::path::PathBuf {
+    std::path::PathBuf::from(format!("experts/{env}"))
+}
+
+/// The demonstrator of an env: its scripted expert, or else the trained
+/// per-mode experts stored in `dir` (default [`default_expert_dir`]), acting
+/// with [`EXPERT_NOISE`].
+pub fn demonstrator(spec: &EnvSpec, dir: Option<&Path>) -> Result<Box<dyn Expert>> {
+    match crate::env::make_expert(spec) {
+        Err(Error::UnknownEnv { .. }) => {}
+        // A scripted expert exists (or its parameters are wrong: say so).
+        r => return r,
+    }
+    let dir = dir
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| default_expert_dir(&spec.id));
+    match PolicyExpert::load(&dir, spec, EXPERT_NOISE) {
+        Ok(e) => Ok(Box::new(e)),
+        Err(e) => Err(Error::Env {
+            env: spec.id.clone(),
+            why: format!(
+                "no scripted expert, and its trained experts could not be loaded from {} \
+                 (train them with `imitate expert --env {} --mode K` for every mode): {e}",
+                dir.display(),
+                spec.id
+            ),
+        }),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

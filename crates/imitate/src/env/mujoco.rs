@@ -1,4 +1,5 @@
-//! The paper's multi-mode MuJoCo tasks on the gymnasium v5 physics.
+//! The paper's multi-mode MuJoCo tasks on the gymnasium v5 physics of
+//! `imitate-mujoco` (the `mujoco` feature).
 //!
 //! | id | modes | obs | steps | training reward | evaluation reward of mode k |
 //! |---|---|---|---|---|---|
@@ -19,13 +20,13 @@
 
 use std::f64::consts::PI;
 
-use imitate::env::{with_params, Env, EnvSpec, StepResult};
-use imitate::rng::{seeded, Rng};
-use imitate::{Error, Result};
+use imitate_mujoco::gym::{GymEnv, GymStep, Kind};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use crate::gym::{GymEnv, GymStep, Kind};
+use super::{with_params, Env, EnvSpec, StepResult};
+use crate::error::{Error, Result};
+use crate::rng::{seeded, Rng};
 
 /// `U(-half, half)`, or 0 for a zero width.
 fn uniform(rng: &mut Rng, half: f64) -> f64 {

@@ -1,9 +1,25 @@
-//! The multi-goal tasks: shapes, resets, reachability of every Reacher target
-//! by a hand-written controller, distinct locomotion rewards, parallel envs.
+//! The multi-goal MuJoCo tasks (the `mujoco` feature): shapes, resets,
+//! reachability of every Reacher target by a hand-written controller, distinct
+//! locomotion rewards, parallel envs, and their place in the registry.
+#![cfg(feature = "mujoco")]
 
+use imitate::env::mujoco::{make, ReacherConfig, MUJOCO_ENVS};
 use imitate::env::{Env, VecEnv};
-use imitate_mujoco::multigoal::ReacherConfig;
-use imitate_mujoco::{make, make_boxed, MUJOCO_ENVS};
+
+fn make_boxed(name: &str, params: Option<&serde_json::Value>) -> imitate::Result<Box<dyn Env>> {
+    imitate::env::make(name, params)
+}
+
+#[test]
+fn the_registry_opens_every_mujoco_env_by_name() {
+    for name in MUJOCO_ENVS {
+        assert!(imitate::env::names().contains(name));
+        let f = imitate::env::factory(name, &Default::default()).unwrap();
+        assert_eq!(f().unwrap().spec().id, *name);
+    }
+    let e = imitate::env::make("walker3d", None).err().unwrap().to_string();
+    assert!(e.contains("walker3d") && e.contains("humanoid"), "{e}");
+}
 
 #[test]
 fn specs_have_the_documented_shapes() {

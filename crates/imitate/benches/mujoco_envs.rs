@@ -1,13 +1,14 @@
 //! Env steps of the MuJoCo tasks with random actions (observation, reward and
 //! termination computed every step; auto-reset through `VecEnv`):
 //! one env on one thread, and 8 envs over 1 and 2 threads.
-//! Run: `cargo bench -p imitate-mujoco --bench envs`. One iteration = 1000
+//! Run: `cargo bench -p imitate --features mujoco --bench mujoco_envs`. One iteration = 1000
 //! steps per env, so steps/s = 1000 · envs / time.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use imitate::env::VecEnv;
 use imitate::rng::seeded;
-use imitate_mujoco::{make_boxed, MUJOCO_ENVS};
+use imitate::env::make as make_boxed;
+use imitate::env::mujoco::MUJOCO_ENVS;
 use rand::Rng;
 
 fn bench(c: &mut Criterion) {
