@@ -155,11 +155,11 @@ impl DiscStep<'_> {
         let s2 = c.gp_sigma * c.gp_sigma;
         let mut dd2 = vec![0.0; b];
         let mut pen = 0.0;
-        for i in 0..b {
+        for (i, g2) in dd2.iter_mut().enumerate() {
             let diff = self.aux.d[i] - self.pass.d[b + i];
             pen += diff * diff / s2;
             let g = c.gp_coef * 2.0 * diff / (s2 * b as f32);
-            dd2[i] = g;
+            *g2 = g;
             self.dd[b + i] -= g;
         }
         self.stats.grad_penalty += pen / b as f32;
