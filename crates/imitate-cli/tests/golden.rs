@@ -66,32 +66,40 @@ fn hash_f32(v: &[f32]) -> u64 {
     fnv(v.iter().flat_map(|x| x.to_bits().to_le_bytes()))
 }
 
-/// A hash of matrix products in the shapes the loop uses, and of the
-/// transcendental functions it calls: equal fingerprints, equal sums.
+/// A hash of what the loop computes with, in its own shapes: the products
+/// behind forward and backward passes of a discriminator (body 100-100 with
+/// heads of width 1, 4 and 1), a policy and a value net (64-64), and the
+/// transcendental functions. Equal fingerprints, equal sums: the `gemm` crate
+/// picks kernels and blocking from the CPU (vector width, cache sizes), and a
+/// width-1 head is a matrix-vector product whose reduction follows the
+/// vector width.
 fn fingerprint() -> String {
-    use imitate::nn::linalg::{matmul, matmul_nt, matmul_tn};
+    use imitate::nn::{Activation, Mlp, MlpCache, MlpConfig};
     let mut rng = imitate::rng::seeded(11);
-    let mut rnd = |n: usize| -> Vec<f32> { (0..n).map(|_| imitate::rng::normal(&mut rng)).collect() };
     let mut parts = Vec::new();
-    for &(m, k, n) in &[(1000, 6, 100), (1000, 100, 100), (960, 12, 64), (64, 100, 4)] {
-        let (a, b) = (rnd(m * k), rnd(k * n));
-        let mut c = vec![0.0; m * n];
-        matmul(&mut c, &a, &b, m, k, n, false);
-        parts.push(hash_f32(&c));
+    let nets: [(&[usize], usize, usize); 6] = [
+        (&[12, 100], 100, 3000),
+        (&[100], 1, 3000),
+        (&[100], 4, 3000),
+        (&[15, 64, 64], 2, 5000),
+        (&[15, 64, 64], 1, 5000),
+        (&[12, 100, 100], 4, 960),
+    ];
+    for (sizes, out, rows) in nets {
+        let (inp, hidden) = (sizes[0], &sizes[1..]);
+        let net = Mlp::new(MlpConfig::new(inp, hidden, out, Activation::Tanh), &mut rng).unwrap();
+        let x: Vec<f32> = (0..rows * inp).map(|_| imitate::rng::normal(&mut rng)).collect();
+        let dy: Vec<f32> = (0..rows * out).map(|_| imitate::rng::normal(&mut rng)).collect();
+        let mut cache = MlpCache::default();
+        parts.push(hash_f32(net.forward(&x, rows, &mut cache)));
+        let mut g = net.zero_grads();
+        let mut dx = vec![0.0; x.len()];
+        net.backward(&mut cache, &dy, &mut g, Some(&mut dx));
+        parts.push(hash_f32(&g));
+        parts.push(hash_f32(&dx));
     }
-    // weight gradients: [k, m]ᵀ·[k, n] with k = batch rows
-    for &(k, m, n) in &[(1000, 100, 100), (3000, 6, 100), (960, 64, 64)] {
-        let (a, b) = (rnd(k * m), rnd(k * n));
-        let mut c = vec![0.0; m * n];
-        matmul_tn(&mut c, &a, &b, k, m, n, false);
-        parts.push(hash_f32(&c));
-    }
-    let (a, b) = (rnd(1000 * 100), rnd(100 * 100));
-    let mut c = vec![0.0; 1000 * 100];
-    matmul_nt(&mut c, &a, &b, 1000, 100, 100, false);
-    parts.push(hash_f32(&c));
-    let x = rnd(4096);
-    let t: Vec<f32> = x.iter().map(|v| v.tanh() + v.exp() + (v.abs() + 1.0).ln()).collect();
+    let x: Vec<f32> = (0..4096).map(|_| imitate::rng::normal(&mut rng)).collect();
+    let t: Vec<f32> = x.iter().map(|v| v.tanh() + v.exp() + (v.abs() + 1.0).ln() + v.cos()).collect();
     parts.push(hash_f32(&t));
     format!("{:016x}", fnv(parts.iter().flat_map(|p| p.to_le_bytes())))
 }

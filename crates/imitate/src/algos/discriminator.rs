@@ -48,6 +48,11 @@ pub struct DiscPass {
     d: MlpCache,
     qc: MlpCache,
     qe: MlpCache,
+    /// `[b, hidden]` gradient w.r.t. the body's output, and a scratch of that
+    /// size: kept between calls, because fresh buffers of this size cost page
+    /// faults and zeroing on every backward.
+    dh: Vec<f32>,
+    tmp: Vec<f32>,
 }
 
 impl DiscPass {
@@ -185,26 +190,39 @@ impl Discriminator {
         grads: &mut DiscGrads,
     ) {
         let b = pass.body.batch();
-        let mut dh = vec![0.0; b * self.body.output_dim()];
-        let mut tmp = vec![0.0; dh.len()];
+        let n = b * self.body.output_dim();
+        let DiscPass {
+            body,
+            d,
+            qc,
+            qe,
+            dh,
+            tmp,
+        } = pass;
+        // The first head's input gradient goes straight into dh; later ones add to it.
+        dh.resize(n, 0.0);
+        tmp.resize(n, 0.0);
         let mut any = false;
         let mut add = |m: &Mlp, cache: &mut MlpCache, dy: &[f32], g: &mut [f32]| {
-            m.backward(cache, dy, g, Some(&mut tmp));
-            dh.iter_mut().zip(&tmp).for_each(|(a, b)| *a += b);
-            any = true;
+            if any {
+                m.backward(cache, dy, g, Some(&mut tmp[..]));
+                dh.iter_mut().zip(tmp.iter()).for_each(|(a, b)| *a += b);
+            } else {
+                m.backward(cache, dy, g, Some(&mut dh[..]));
+                any = true;
+            }
         };
         if let Some(dy) = dd {
-            add(&self.d, &mut pass.d, dy, &mut grads.d);
+            add(&self.d, d, dy, &mut grads.d);
         }
         if let (Some(m), Some(dy)) = (&self.qc, dqc) {
-            add(m, &mut pass.qc, dy, &mut grads.qc);
+            add(m, qc, dy, &mut grads.qc);
         }
         if let (Some(m), Some(dy)) = (&self.qe, dqe) {
-            add(m, &mut pass.qe, dy, &mut grads.qe);
+            add(m, qe, dy, &mut grads.qe);
         }
         if any {
-            self.body
-                .backward(&mut pass.body, &dh, &mut grads.body, None);
+            self.body.backward(body, dh, &mut grads.body, None);
         }
     }
 
