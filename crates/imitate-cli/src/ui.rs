@@ -64,3 +64,14 @@ impl Ui {
         }
     }
 }
+
+/// Writes `text` to stdout. A closed pipe (`imitate list | head -1`) ends the
+/// output quietly instead of panicking, as `println!` would.
+pub fn stdout(text: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => r,
+    }
+}

@@ -95,6 +95,50 @@ impl Error {
     }
 }
 
+/// Refuses a count below `min`.
+pub fn at_least(field: &str, v: usize, min: usize) -> Result<()> {
+    if v >= min {
+        Ok(())
+    } else {
+        Err(Error::config(field, format!("{v}: must be ≥ {min}")))
+    }
+}
+
+/// Refuses a weight that is negative or not finite.
+pub fn non_negative(field: &str, v: f32) -> Result<()> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::config(field, format!("{v}: must be finite and ≥ 0")))
+    }
+}
+
+/// Refuses a rate or scale that is not positive and finite.
+pub fn positive(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::config(field, format!("{v}: must be finite and > 0")))
+    }
+}
+
+/// Refuses `v` outside `[lo, hi]` (NaN included).
+pub fn within(field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
+    if v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Error::config(field, format!("{v}: must lie in [{lo}, {hi}]")))
+    }
+}
+
+/// Refuses hidden widths of 0.
+pub fn widths(field: &str, w: &[usize]) -> Result<()> {
+    match w.iter().position(|&x| x == 0) {
+        Some(i) => Err(Error::config(field, format!("{w:?}: width {i} is 0; widths must be ≥ 1"))),
+        None => Ok(()),
+    }
+}
+
 /// Checks that `got == expected` elements, naming `what` on failure.
 pub(crate) fn check_len(what: &str, got: usize, expected: usize) -> Result<()> {
     if got == expected {

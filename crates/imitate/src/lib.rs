@@ -17,6 +17,7 @@ pub mod data;
 pub mod env;
 pub mod error;
 pub mod experiment;
+pub mod files;
 pub mod metrics;
 pub mod nn;
 pub mod par;

@@ -35,8 +35,8 @@ fn tiny(algo: &str, seed: u64) -> TrainConfig {
     c.ppo.n_steps = 60;
     c.ppo.epochs = 10;
     if !algo.starts_with("bc") {
-        c.set("method.disc.updates", 10).unwrap();
         c.set("method.disc.batch", 256).unwrap();
+        c.set("method.disc.updates", 10).unwrap();
     }
     c.eval = EvalConfig {
         steps_per_code: 1000,

@@ -61,7 +61,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         a.seed,
         Some(&mut kept),
     )?;
-    std::fs::write(&json, serde_json::to_string_pretty(&res)?)?;
+    imitate::files::write_atomic(&json, serde_json::to_string_pretty(&res)?.as_bytes())?;
     kept.save(&export, &spec.id)?;
     ui.info(format!(
         "{}: NMI {:.3}  ENT {:.3}  task reward {:.2} (per mode {:?}) in {:.1}s",

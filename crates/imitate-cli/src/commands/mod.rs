@@ -12,15 +12,15 @@ use anyhow::Result;
 
 /// `imitate list`.
 pub fn list() -> Result<()> {
-    println!("environments:");
+    let mut s = String::from("environments:\n");
     for n in imitate::env::names() {
-        println!("  {n}");
+        s.push_str(&format!("  {n}\n"));
     }
-    println!("methods (--algo):");
+    s.push_str("methods (--algo):\n");
     for m in imitate::algos::METHODS {
-        println!("  {:<22} {}", m.name, m.about);
+        s.push_str(&format!("  {:<22} {}\n", m.name, m.about));
     }
-    Ok(())
+    Ok(crate::ui::stdout(&s)?)
 }
 
 /// Trains the evaluation's behaviour classifier on `demos` and reports its

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use imitate::env::Env;
 use imitate::experiment::read_metrics;
 use imitate::metrics::{evaluate, EvalConfig, EvalRollouts};
@@ -45,6 +45,22 @@ fn palette(i: usize) -> RGBColor {
 
 fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("drawing failed: {e}")
+}
+
+/// Draws into a temporary `.png` beside `path` (plotters picks the format by
+/// extension) and renames it into place: a kill never leaves half a picture.
+fn draw_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}.png", std::process::id()));
+    let r = draw(&tmp)
+        .and_then(|_| std::fs::rename(&tmp, path).map_err(|e| anyhow!("{}: {e}", path.display())));
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r.with_context(|| format!("writing {}", path.display()))
 }
 
 /// Polylines `(code, points)` split at episode ends, from time-major rows
@@ -174,7 +190,6 @@ fn draw_legend<'a>(chart: &mut Chart<'a, 'a>, font_size: u32) -> Result<()> {
     Ok(())
 }
 
-
 fn curves(rd: &Path, out: &Path) -> Result<()> {
     let (h, rows) = read_metrics(&rd.join("metrics.csv"))?;
     let col = |name: &str| h.iter().position(|c| c == name);
@@ -191,63 +206,65 @@ fn curves(rd: &Path, out: &Path) -> Result<()> {
             &["eval/task_reward"],
         ),
     ];
-    let root = BitMapBackend::new(out, (1200, 800)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    for (area, (title, names)) in root.split_evenly((2, 2)).iter().zip(panels) {
-        let series: Vec<(&str, Vec<(f64, f64)>)> = names
-            .iter()
-            .filter_map(|n| {
-                col(n).map(|c| {
-                    (
-                        *n,
-                        rows.iter()
-                            .map(|r| (r[steps], r[c]))
-                            .filter(|p| p.1.is_finite())
-                            .collect::<Vec<_>>(),
-                    )
+    draw_png(out, |out| {
+        let root = BitMapBackend::new(out, (1200, 800)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        for (area, (title, names)) in root.split_evenly((2, 2)).iter().zip(panels) {
+            let series: Vec<(&str, Vec<(f64, f64)>)> = names
+                .iter()
+                .filter_map(|n| {
+                    col(n).map(|c| {
+                        (
+                            *n,
+                            rows.iter()
+                                .map(|r| (r[steps], r[c]))
+                                .filter(|p| p.1.is_finite())
+                                .collect::<Vec<_>>(),
+                        )
+                    })
                 })
-            })
-            .filter(|(_, v)| !v.is_empty())
-            .collect();
-        let all: Vec<(f64, f64)> = series.iter().flat_map(|s| s.1.iter().cloned()).collect();
-        if all.is_empty() {
-            continue;
-        }
-        let (x1, y0, y1) = all.iter().fold((1.0f64, f64::MAX, f64::MIN), |a, p| {
-            (a.0.max(p.0), a.1.min(p.1), a.2.max(p.1))
-        });
-        let pad = 0.05 * (y1 - y0).max(1e-3);
-        let mut chart = ChartBuilder::on(area)
-            .caption(title, ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(35)
-            .y_label_area_size(55)
-            .build_cartesian_2d(0.0..x1, (y0 - pad)..(y1 + pad))
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("env steps")
-            .x_labels(6)
-            .draw()
-            .map_err(err)?;
-        for (i, (name, pts)) in series.iter().enumerate() {
-            let c = palette(i + 2);
-            let s = chart
-                .draw_series(LineSeries::new(pts.iter().cloned(), c.stroke_width(2)))
-                .map_err(err)?;
-            s.label(*name).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3))
-            });
-            if pts.len() < 30 {
-                chart
-                    .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
-                    .map_err(err)?;
+                .filter(|(_, v)| !v.is_empty())
+                .collect();
+            let all: Vec<(f64, f64)> = series.iter().flat_map(|s| s.1.iter().cloned()).collect();
+            if all.is_empty() {
+                continue;
             }
+            let (x1, y0, y1) = all.iter().fold((1.0f64, f64::MAX, f64::MIN), |a, p| {
+                (a.0.max(p.0), a.1.min(p.1), a.2.max(p.1))
+            });
+            let pad = 0.05 * (y1 - y0).max(1e-3);
+            let mut chart = ChartBuilder::on(area)
+                .caption(title, ("sans-serif", 20))
+                .margin(12)
+                .x_label_area_size(35)
+                .y_label_area_size(55)
+                .build_cartesian_2d(0.0..x1, (y0 - pad)..(y1 + pad))
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc("env steps")
+                .x_labels(6)
+                .draw()
+                .map_err(err)?;
+            for (i, (name, pts)) in series.iter().enumerate() {
+                let c = palette(i + 2);
+                let s = chart
+                    .draw_series(LineSeries::new(pts.iter().cloned(), c.stroke_width(2)))
+                    .map_err(err)?;
+                s.label(*name).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3))
+                });
+                if pts.len() < 30 {
+                    chart
+                        .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
+                        .map_err(err)?;
+                }
+            }
+            draw_legend(&mut chart, 14)?;
         }
-        draw_legend(&mut chart, 14)?;
-    }
-    root.present().map_err(err)?;
-    Ok(())
+        root.present().map_err(err)?;
+        Ok(())
+    })
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
@@ -295,20 +312,23 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     } else {
         let expert = expert_paths(&*make, a.episodes)?;
         let b = bounds(&[&generated, expert.as_ref().unwrap_or(&vec![])]);
-        let root = BitMapBackend::new(&traj_png, (1200, 600)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let panels = root.split_evenly((1, 2));
-        if let Some(ex) = &expert {
-            draw_paths(&panels[0], "expert demonstrations (by mode)", ex, b, "mode")?;
-        }
-        draw_paths(
-            &panels[1],
-            &format!("{} (by latent code)", cfg.algo),
-            &generated,
-            b,
-            "code",
-        )?;
-        root.present().map_err(err)?;
+        draw_png(&traj_png, |traj_png| {
+            let root = BitMapBackend::new(traj_png, (1200, 600)).into_drawing_area();
+            root.fill(&WHITE).map_err(err)?;
+            let panels = root.split_evenly((1, 2));
+            if let Some(ex) = &expert {
+                draw_paths(&panels[0], "expert demonstrations (by mode)", ex, b, "mode")?;
+            }
+            draw_paths(
+                &panels[1],
+                &format!("{} (by latent code)", cfg.algo),
+                &generated,
+                b,
+                "code",
+            )?;
+            root.present().map_err(err)?;
+            Ok(())
+        })?;
         ui.info(format!("wrote {}", traj_png.display()));
     }
     curves(rd.path(), &curves_png)?;

@@ -110,17 +110,15 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}-s{}", cfg.algo, cfg.env, cfg.seed)));
     // Read and check every input before anything is written.
-    let given = match &a.demos {
-        Some(p) => Some(
+    if out.exists() && !a.force && std::fs::read_dir(&out).map_or(true, |mut d| d.next().is_some()) {
+        return Err(imitate::Error::Exists(out.clone()).into());
+    }
+    let (demos, built) = match &a.demos {
+        Some(p) => (
             DemoSet::load_for(p, &spec)
                 .with_context(|| format!("loading demonstrations {}", p.display()))?,
+            false,
         ),
-        None => None,
-    };
-    let mut run = RunDir::create(&out, a.force)?;
-    run.write_config(&cfg)?;
-    let demos = match given {
-        Some(d) => d,
         None => {
             let mut env = make()?;
             let mut ex = imitate::rl::expert::demonstrator(&spec, None).context("no --demos given")?;
@@ -130,22 +128,28 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
                 &DemoConfig::default(),
                 &mut |_, _| {},
             )?;
-            let p = out.join("demos.npz");
-            set.save(&p, true)?;
-            ui.info(format!(
-                "built demonstrations with the scripted experts: {}",
-                p.display()
-            ));
-            set
+            (set, true)
         }
     };
+    imitate::algos::check_data(&cfg, &demos, &spec)?;
     let mut clf = if a.no_eval {
         None
     } else {
-        let c = super::train_classifier(&demos, &cfg.classifier, ui)?;
-        c.save(&run.checkpoint("classifier"))?;
-        Some(c)
+        Some(super::train_classifier(&demos, &cfg.classifier, ui)?)
     };
+    let mut run = RunDir::create(&out, a.force)?;
+    run.write_config(&cfg)?;
+    if built {
+        let p = out.join("demos.npz");
+        demos.save(&p, true)?;
+        ui.info(format!(
+            "built demonstrations with the scripted experts: {}",
+            p.display()
+        ));
+    }
+    if let Some(c) = &clf {
+        c.save(&run.checkpoint("classifier"))?;
+    }
     let bc = matches!(imitate::algos::build(&cfg)?, imitate::algos::Algo::Bc(_));
     let iters = match imitate::algos::build(&cfg)? {
         imitate::algos::Algo::Bc(b) => b.epochs,

@@ -19,11 +19,11 @@ use super::learner::Learner;
 use super::method::RowHeads;
 use super::prior::PriorTrainer;
 use super::record::{DiscStats, IterRecord, PhaseTimes};
-use super::run::Trainer;
+use super::run::{ensure_finite, Trainer};
 use super::TrainConfig;
 use crate::data::DemoSet;
 use crate::env::{EnvSpec, VecEnv};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::metrics::classifier::argmax;
 use crate::nn::loss::{log_softmax, softmax};
 use crate::rl::{Rollout, SkillPrior};
@@ -257,7 +257,16 @@ impl Trainer for AdversarialTrainer {
             Some((codes.as_slice(), cond_k)).filter(|_| cond_k > 0),
         );
         let phase = self.update_discriminator(it, &pi_x, &codes);
+        let disc = self.learner.disc.as_ref().expect("adversarial learner");
+        let stats: Vec<f32> = phase.stats.columns().iter().map(|c| c.1 as f32).collect();
+        ensure_finite("discriminator", it, "a discriminator loss", &stats)?;
+        for (name, m) in [("discriminator body", Some(&disc.body)), ("D head", Some(&disc.d)), ("Q^c head", disc.qc.as_ref()), ("Q^ε head", disc.qe.as_ref())] {
+            if let Some(m) = m {
+                ensure_finite("discriminator", it, &format!("the {name}'s weights"), &m.params)?;
+            }
+        }
         self.compute_rewards(&pi_x, &codes);
+        ensure_finite("reward", it, "a policy reward", &self.ro.rewards)?;
         let t2 = Instant::now();
         let l = &mut self.learner;
         l.ppo.prepare(&mut self.ro);
@@ -287,11 +296,12 @@ impl Trainer for AdversarialTrainer {
             ..Default::default()
         };
         rec.set_prior(&l.latent.probs());
-        if !rec.reward_mean.is_finite() {
-            return Err(Error::NonFinite(format!(
-                "PPO rewards at iteration {it} (lower the learning rates?)"
-            )));
-        }
+        let p = &rec.ppo;
+        ensure_finite("PPO", it, "a PPO loss", &[p.policy_loss, p.value_loss, p.approx_kl, p.grad_norm])?;
+        ensure_finite("PPO", it, "the policy's weights", &l.ppo.policy.net.params)?;
+        ensure_finite("PPO", it, "the policy's log std", &l.ppo.policy.log_std)?;
+        ensure_finite("PPO", it, "the value network's weights", &l.ppo.value.params)?;
+        ensure_finite("PPO", it, "the skill logits θ of p(c)", &l.latent.theta)?;
         let times = PhaseTimes {
             rollout_s: (t1 - t0).as_secs_f64(),
             disc_s: (t2 - t1).as_secs_f64(),

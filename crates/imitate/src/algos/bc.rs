@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use super::config::positive;
 use super::learner::Learner;
 use super::record::{IterRecord, PhaseTimes};
-use super::run::Trainer;
+use super::run::{ensure_finite, Trainer};
 use super::{Algo, MethodConfig, TrainConfig};
 use crate::data::{DemoSet, Split, Transitions};
 use crate::env::EnvSpec;
@@ -94,33 +94,9 @@ pub struct BcTrainer {
 impl BcTrainer {
     /// The policy and the training rows for `cfg` on `demos`.
     pub fn new(cfg: &TrainConfig, bc: BcConfig, demos: &DemoSet, spec: &EnvSpec) -> Result<Self> {
+        let rows = Self::rows(&bc, &cfg.algo, demos, spec.num_modes)?;
         let mut rng = seeded(cfg.seed);
         let learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
-        let rows = if bc.per_mode {
-            demos.data.of_split(Split::Labeled)
-        } else {
-            let idx: Vec<usize> = (0..demos.data.len())
-                .filter(|&i| demos.data.split[i] != Split::HeldBack as u8)
-                .collect();
-            demos.data.select(&idx)
-        };
-        if rows.is_empty() {
-            return Err(demos.error(format!(
-                "`{}` has no training rows ({})",
-                cfg.algo,
-                if bc.per_mode {
-                    "per-mode cloning needs labeled rows, split 1"
-                } else {
-                    "no expert rows outside the held-back split"
-                }
-            )));
-        }
-        if bc.per_mode && rows.label.iter().any(|&y| y < 0 || y as usize >= spec.num_modes) {
-            return Err(demos.error(format!(
-                "per-mode cloning needs a label in 0..{} on every labeled row (split 1)",
-                spec.num_modes
-            )));
-        }
         let target = rows
             .actions
             .iter()
@@ -143,6 +119,36 @@ impl BcTrainer {
             obs_dim: spec.obs_dim,
             act_dim: spec.act_dim,
         })
+    }
+
+    /// The training rows of `bc` in `demos`; a data error names the file
+    /// when there are none or a per-mode row lacks its label.
+    pub fn rows(bc: &BcConfig, algo: &str, demos: &DemoSet, num_modes: usize) -> Result<Transitions> {
+        let rows = if bc.per_mode {
+            demos.data.of_split(Split::Labeled)
+        } else {
+            let idx: Vec<usize> = (0..demos.data.len())
+                .filter(|&i| demos.data.split[i] != Split::HeldBack as u8)
+                .collect();
+            demos.data.select(&idx)
+        };
+        if rows.is_empty() {
+            return Err(demos.error(format!(
+                "`{}` has no training rows ({})",
+                algo,
+                if bc.per_mode {
+                    "per-mode cloning needs labeled rows, split 1"
+                } else {
+                    "no expert rows outside the held-back split"
+                }
+            )));
+        }
+        if bc.per_mode && rows.label.iter().any(|&y| y < 0 || y as usize >= num_modes) {
+            return Err(demos.error(format!(
+                "per-mode cloning needs a label in 0..{num_modes} on every labeled row (split 1)"
+            )));
+        }
+        Ok(rows)
     }
 }
 
@@ -193,6 +199,8 @@ impl Trainer for BcTrainer {
             ..Default::default()
         };
         rec.set_prior(&self.learner.latent.probs());
+        ensure_finite("behaviour-cloning", epoch, "the regression loss", &[rec.bc_mse])?;
+        ensure_finite("behaviour-cloning", epoch, "the policy's weights", &self.learner.ppo.policy.net.params)?;
         let times = PhaseTimes {
             ppo_s: t0.elapsed().as_secs_f64(),
             ..Default::default()

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
 use super::discriminator::DiscShape;
-use crate::error::{Error, Result};
+use crate::error::{at_least, Error, Result};
 use crate::experiment::overrides::{from_table, merge, set, to_table};
 use crate::metrics::{ClassifierConfig, EvalConfig};
 use crate::rl::ppo::PpoConfig;
@@ -63,29 +63,13 @@ impl Default for DiscConfig {
     }
 }
 
-/// Refuses a negative (or non-finite) weight.
-pub(crate) fn non_negative(field: &str, v: f32) -> Result<()> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(Error::config(field, format!("{v}: must be finite and ≥ 0")))
-    }
-}
+pub(crate) use crate::error::{non_negative, positive};
 
 /// Refuses any negative (or non-finite) weight of `method.NAME`.
 pub(crate) fn weights(named: &[(&str, f32)]) -> Result<()> {
     named
         .iter()
         .try_for_each(|(n, v)| non_negative(&format!("method.{n}"), *v))
-}
-
-/// Refuses a learning rate or width that is not positive.
-pub(crate) fn positive(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::config(field, format!("{v}: must be finite and > 0")))
-    }
 }
 
 impl DiscConfig {
@@ -106,10 +90,7 @@ impl DiscConfig {
         ] {
             non_negative(&f(n), v)?;
         }
-        if self.shape.hidden.contains(&0) {
-            return Err(Error::config(&f("shape.hidden"), "widths must be ≥ 1"));
-        }
-        Ok(())
+        crate::error::widths(&f("shape.hidden"), &self.shape.hidden)
     }
 }
 
@@ -221,10 +202,28 @@ impl TrainConfig {
         Ok(())
     }
 
-    /// Checks every section, the method's settings included.
+    /// Checks every section, the method's settings included, and the
+    /// settings that only make sense together.
     pub fn validate(&self) -> Result<()> {
+        at_least("total_env_steps", self.total_env_steps, 1)?;
+        at_least("threads", self.threads, 1)?;
+        at_least("env_threads", self.env_threads, 1)?;
         self.ppo.validate()?;
-        super::build(self)?;
+        self.eval.validate()?;
+        self.classifier.validate()?;
+        if let super::Algo::Adversarial(m) = super::build(self)? {
+            // A policy minibatch larger than the rollout would only repeat rows.
+            let rows = self.ppo.batch_size();
+            if m.disc().batch > rows {
+                return Err(Error::config(
+                    "method.disc.batch",
+                    format!(
+                        "{}: must be ≤ the rollout's rows (ppo.n_envs × ppo.n_steps = {rows})",
+                        m.disc().batch
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 

@@ -128,7 +128,7 @@ impl IterRecord {
 }
 
 /// Seconds per phase of a run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PhaseTimes {
     /// Collecting rollouts.
     pub rollout_s: f64,
@@ -138,7 +138,18 @@ pub struct PhaseTimes {
     pub ppo_s: f64,
 }
 
-/// The final record of a run (`summary.json`).
+/// JSON writes NaN as `null`; read it back as NaN.
+fn nan_f64<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// See [`nan_f64`].
+fn nan_f32<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::NAN))
+}
+
+/// The final record of a run (`summary.json`). Numbers that were not measured
+/// (a run without evaluation) are NaN, written as `null`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct TrainSummary {
@@ -153,22 +164,31 @@ pub struct TrainSummary {
     /// Wall-clock seconds of the training call (`algos::train`): its setup, every
     /// iteration and evaluation, up to the final checkpoint (not included); the
     /// behaviour classifier and the demonstrations are made before and not counted.
+    #[serde(deserialize_with = "nan_f64")]
     pub wall_s: f64,
     /// `env_steps / wall_s`.
+    #[serde(deserialize_with = "nan_f64")]
     pub env_steps_per_s: f64,
     /// Seconds spent collecting rollouts.
+    #[serde(deserialize_with = "nan_f64")]
     pub rollout_s: f64,
     /// Seconds spent on discriminator updates and rewards.
+    #[serde(deserialize_with = "nan_f64")]
     pub disc_s: f64,
     /// Seconds spent on PPO updates (behaviour cloning: on its epochs).
+    #[serde(deserialize_with = "nan_f64")]
     pub ppo_s: f64,
     /// Seconds spent evaluating.
+    #[serde(deserialize_with = "nan_f64")]
     pub eval_s: f64,
     /// Held-out accuracy of the behaviour classifier.
+    #[serde(deserialize_with = "nan_f32")]
     pub classifier_accuracy: f32,
     /// NMI / ENT of the classifier on held-out *expert* data: the ceiling of the metrics.
+    #[serde(deserialize_with = "nan_f64")]
     pub expert_nmi: f64,
     /// See `expert_nmi`.
+    #[serde(deserialize_with = "nan_f64")]
     pub expert_ent: f64,
     /// Final `p(c)`.
     pub prior: Vec<f32>,

@@ -32,6 +32,19 @@ pub trait Trainer {
     fn into_learner(self: Box<Self>) -> Learner;
 }
 
+/// Stops a run at the first non-finite number in `xs`, naming where it came
+/// from: the phase, the iteration and the quantity.
+pub fn ensure_finite(phase: &str, it: usize, what: &str, xs: &[f32]) -> Result<()> {
+    match xs.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(crate::Error::NonFinite(format!(
+            "{phase} phase of iteration {it}: {what} (entry {i} is {}); the last checkpoint \
+             written stays as it was (lower the learning rates?)",
+            xs[i]
+        ))),
+    }
+}
+
 /// What [`train`] reports after each iteration.
 pub struct Progress<'a> {
     /// The iteration's record.
@@ -43,6 +56,28 @@ pub struct Progress<'a> {
 /// Whether an evaluation is due after `env_steps` (the last iteration always).
 fn eval_due(last: bool, every: usize, env_steps: usize, per_iteration: usize) -> bool {
     last || (every > 0 && env_steps / every > env_steps.saturating_sub(per_iteration) / every)
+}
+
+/// Checks, without training, that `demos` can serve `cfg` on the env of
+/// `spec`: made for that env, with the rows and labels the method needs. Run
+/// it before writing anything.
+pub fn check_data(cfg: &TrainConfig, demos: &DemoSet, spec: &crate::env::EnvSpec) -> Result<()> {
+    demos.check_env(
+        demos
+            .source
+            .as_deref()
+            .unwrap_or(std::path::Path::new("<demonstrations>")),
+        spec,
+    )?;
+    match super::build(cfg)? {
+        Algo::Adversarial(m) => {
+            super::expert_data::ExpertData::new(demos, &m.parts(), &cfg.algo, spec.num_modes)?;
+        }
+        Algo::Bc(bc) => {
+            BcTrainer::rows(&bc, &cfg.algo, demos, spec.num_modes)?;
+        }
+    }
+    Ok(())
 }
 
 /// Trains `cfg.algo` on `demos`. With a `classifier`, evaluates at the
@@ -59,13 +94,7 @@ pub fn train(
     let start = Instant::now();
     cfg.validate()?;
     let spec = make_env()?.spec().clone();
-    demos.check_env(
-        demos
-            .source
-            .as_deref()
-            .unwrap_or(std::path::Path::new("<demonstrations>")),
-        &spec,
-    )?;
+    check_data(cfg, demos, &spec)?;
     let mut trainer: Box<dyn Trainer> = match super::build(cfg)? {
         Algo::Adversarial(_) => Box::new(AdversarialTrainer::new(cfg, make_env, demos, &spec)?),
         Algo::Bc(bc) => Box::new(BcTrainer::new(cfg, bc, demos, &spec)?),

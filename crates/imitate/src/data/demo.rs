@@ -366,8 +366,17 @@ impl DemoSet {
             mode: i64s(take(&mut a, "mode", path)?, "mode", n, path)?,
             split: i64s(take(&mut a, "split", path)?, "split", n, path)?
                 .into_iter()
-                .map(|x| x.clamp(0, 255) as u8)
-                .collect(),
+                .enumerate()
+                .map(|(i, x)| match u8::try_from(x) {
+                    Ok(v) if v <= 2 => Ok(v),
+                    _ => Err(Error::format(
+                        path,
+                        format!(
+                            "`split` of row {i} is {x}: must be 0 (unlabeled), 1 (labeled) or 2 (held back)"
+                        ),
+                    )),
+                })
+                .collect::<Result<Vec<u8>>>()?,
         };
         data.validate(num_modes as usize)
             .map_err(|m| Error::format(path, m))?;

@@ -264,8 +264,8 @@ impl Array {
 
 /// Writes `arrays` as an uncompressed `.npz` (what `numpy.savez` writes).
 pub fn write_npz(path: &Path, arrays: &BTreeMap<String, Array>) -> Result<()> {
-    let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-    let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(file));
+    // zip needs Seek: build the archive in memory, then write it atomically.
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     let opts = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Stored)
         .large_file(true);
@@ -275,9 +275,11 @@ pub fn write_npz(path: &Path, arrays: &BTreeMap<String, Array>) -> Result<()> {
         zip.write_all(&arr.to_npy())
             .map_err(|e| Error::io(path, e))?;
     }
-    zip.finish()
-        .map_err(|e| Error::format(path, e.to_string()))?;
-    Ok(())
+    let buf = zip
+        .finish()
+        .map_err(|e| Error::format(path, e.to_string()))?
+        .into_inner();
+    crate::files::write_atomic(path, &buf)
 }
 
 /// Reads every array of an `.npz` file (stored, i.e. uncompressed, members).

@@ -12,7 +12,7 @@
 pub mod overrides;
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -28,15 +28,40 @@ pub fn ensure_free(path: &Path, force: bool) -> Result<()> {
     }
 }
 
+/// The files a run writes at its top level; `--force` replaces exactly these.
+pub const RUN_FILES: &[&str] = &[
+    "config.toml",
+    "metrics.csv",
+    "summary.json",
+    "eval.json",
+    "eval_rollouts.npz",
+    "trajectories.png",
+    "curves.png",
+    "demos.npz",
+];
+
+/// Whether `name` in `checkpoints/` is one a run writes: `final`, `classifier`,
+/// `iterNNNNN` or `resume` (`.safetensors`).
+pub fn is_run_checkpoint(name: &str) -> bool {
+    let Some(stem) = name.strip_suffix(".safetensors") else {
+        return false;
+    };
+    matches!(stem, "final" | "classifier" | "resume")
+        || stem
+            .strip_prefix("iter")
+            .is_some_and(|d| d.len() == 5 && d.bytes().all(|b| b.is_ascii_digit()))
+}
+
 /// An open run directory.
 pub struct RunDir {
     root: PathBuf,
-    metrics: Option<(BufWriter<File>, Vec<String>)>,
+    metrics: Option<(File, Vec<String>)>,
 }
 
 impl RunDir {
     /// Creates `root`. An existing, non-empty directory is refused unless
-    /// `overwrite`, in which case its previous run files are removed first.
+    /// `overwrite`, in which case the files an earlier run wrote ([`RUN_FILES`],
+    /// its checkpoints) are removed first; anything else stays.
     pub fn create(root: &Path, overwrite: bool) -> Result<Self> {
         if root.exists() {
             let non_empty = std::fs::read_dir(root)
@@ -46,15 +71,23 @@ impl RunDir {
             if non_empty && !overwrite {
                 return Err(Error::Exists(root.to_path_buf()));
             }
-            for f in ["config.toml", "metrics.csv", "summary.json"] {
-                let p = root.join(f);
-                if p.exists() {
+            let remove = |p: PathBuf| -> Result<()> {
+                if p.is_file() {
                     std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
                 }
+                Ok(())
+            };
+            for f in RUN_FILES {
+                remove(root.join(f))?;
             }
             let ck = root.join("checkpoints");
-            if ck.exists() {
-                std::fs::remove_dir_all(&ck).map_err(|e| Error::io(&ck, e))?;
+            if ck.is_dir() {
+                for e in std::fs::read_dir(&ck).map_err(|e| Error::io(&ck, e))? {
+                    let e = e.map_err(|e| Error::io(&ck, e))?;
+                    if is_run_checkpoint(&e.file_name().to_string_lossy()) {
+                        remove(e.path())?;
+                    }
+                }
             }
         }
         std::fs::create_dir_all(root.join("checkpoints")).map_err(|e| Error::io(root, e))?;
@@ -90,7 +123,7 @@ impl RunDir {
     pub fn write_config<T: Serialize>(&self, config: &T) -> Result<()> {
         let p = self.root.join("config.toml");
         let s = toml::to_string_pretty(config).map_err(|e| Error::format(&p, e.to_string()))?;
-        std::fs::write(&p, s).map_err(|e| Error::io(&p, e))
+        crate::files::write_atomic(&p, s.as_bytes())
     }
 
     /// The text of `config.toml` and its path.
@@ -100,17 +133,19 @@ impl RunDir {
         Ok((s, p))
     }
 
-    /// Appends one metrics row; the first row fixes the columns.
+    /// Appends one metrics row; the first row fixes the columns. Each row is
+    /// one write, so a kill leaves whole rows (and [`RunDir::resume_metrics`]
+    /// cuts a file back to the rows a checkpoint covers).
     pub fn log(&mut self, row: &[(&str, f64)]) -> Result<()> {
         let p = self.root.join("metrics.csv");
         if self.metrics.is_none() {
-            let f = File::create(&p).map_err(|e| Error::io(&p, e))?;
-            let mut w = BufWriter::new(f);
+            let mut f = File::create(&p).map_err(|e| Error::io(&p, e))?;
             let names: Vec<String> = row.iter().map(|(k, _)| k.to_string()).collect();
-            writeln!(w, "{}", names.join(",")).map_err(|e| Error::io(&p, e))?;
-            self.metrics = Some((w, names));
+            f.write_all(format!("{}\n", names.join(",")).as_bytes())
+                .map_err(|e| Error::io(&p, e))?;
+            self.metrics = Some((f, names));
         }
-        let (w, names) = self.metrics.as_mut().unwrap();
+        let (f, names) = self.metrics.as_mut().expect("opened above");
         if row.len() != names.len() || row.iter().zip(names.iter()).any(|((k, _), n)| k != n) {
             return Err(Error::format(
                 &p,
@@ -118,8 +153,35 @@ impl RunDir {
             ));
         }
         let line: Vec<String> = row.iter().map(|(_, v)| format!("{v}")).collect();
-        writeln!(w, "{}", line.join(",")).map_err(|e| Error::io(&p, e))?;
-        w.flush().map_err(|e| Error::io(&p, e))
+        f.write_all(format!("{}\n", line.join(",")).as_bytes())
+            .map_err(|e| Error::io(&p, e))
+    }
+
+    /// Reopens `metrics.csv` for appending after its header and first `rows`
+    /// rows, dropping whatever an interrupted run wrote after them.
+    pub fn resume_metrics(&mut self, rows: usize) -> Result<()> {
+        let p = self.root.join("metrics.csv");
+        let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+        let mut lines = text.split_inclusive('\n').filter(|l| l.ends_with('\n'));
+        let header = lines
+            .next()
+            .ok_or_else(|| Error::format(&p, "no header line"))?;
+        let kept: Vec<&str> = lines.take(rows).collect();
+        if kept.len() < rows {
+            return Err(Error::format(
+                &p,
+                format!("has {} whole rows; the checkpoint covers {rows}", kept.len()),
+            ));
+        }
+        let body = format!("{header}{}", kept.concat());
+        crate::files::write_atomic(&p, body.as_bytes())?;
+        let f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&p)
+            .map_err(|e| Error::io(&p, e))?;
+        let names = header.trim_end().split(',').map(str::to_string).collect();
+        self.metrics = Some((f, names));
+        Ok(())
     }
 
     /// Writes `summary.json`.
@@ -127,7 +189,7 @@ impl RunDir {
         let p = self.root.join("summary.json");
         let s =
             serde_json::to_string_pretty(summary).map_err(|e| Error::format(&p, e.to_string()))?;
-        std::fs::write(&p, s).map_err(|e| Error::io(&p, e))
+        crate::files::write_atomic(&p, s.as_bytes())
     }
 }
 

@@ -30,6 +30,25 @@ pub struct ClassifierConfig {
     pub seed: u64,
 }
 
+impl ClassifierConfig {
+    /// Checks ranges: widths, `batch` and `epochs` ≥ 1, `lr` > 0, `holdout`
+    /// in (0, 1) so that both the training and the held-out split have rows.
+    pub fn validate(&self) -> Result<()> {
+        use crate::error::{at_least, positive, widths};
+        widths("classifier.hidden", &self.hidden)?;
+        positive("classifier.lr", self.lr as f64)?;
+        at_least("classifier.batch", self.batch, 1)?;
+        at_least("classifier.epochs", self.epochs, 1)?;
+        if !(self.holdout > 0.0 && self.holdout < 1.0) {
+            return Err(Error::config(
+                "classifier.holdout",
+                format!("{}: must lie strictly between 0 and 1", self.holdout),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for ClassifierConfig {
     fn default() -> Self {
         ClassifierConfig {
@@ -77,6 +96,7 @@ impl BehaviourClassifier {
         cfg: &ClassifierConfig,
         progress: &mut dyn FnMut(usize, f32),
     ) -> Result<Self> {
+        cfg.validate()?;
         let d = &demos.data;
         let rows: Vec<usize> = (0..d.len()).filter(|&i| d.mode[i] >= 0).collect();
         if rows.len() < 10 {

@@ -40,6 +40,14 @@ impl Default for EvalConfig {
     }
 }
 
+impl EvalConfig {
+    /// Checks ranges: `steps_per_code` and `repeats` ≥ 1.
+    pub fn validate(&self) -> Result<()> {
+        crate::error::at_least("eval.steps_per_code", self.steps_per_code, 1)?;
+        crate::error::at_least("eval.repeats", self.repeats, 1)
+    }
+}
+
 /// What an evaluation measured.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EvalResult {
@@ -136,6 +144,7 @@ pub fn evaluate(
     seed: u64,
     mut keep: Option<&mut EvalRollouts>,
 ) -> Result<EvalResult> {
+    cfg.validate()?;
     let probe = make_env()?;
     let spec = probe.spec().clone();
     let k = spec.num_modes;

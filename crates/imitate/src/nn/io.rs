@@ -66,7 +66,7 @@ impl TensorStore {
         let meta: HashMap<String, String> = self.metadata.clone().into_iter().collect();
         let buf = safetensors::serialize(views, &Some(meta))
             .map_err(|e| Error::format(path, e.to_string()))?;
-        std::fs::write(path, buf).map_err(|e| Error::io(path, e))
+        crate::files::write_atomic(path, &buf)
     }
 
     /// Reads a store written by [`TensorStore::save`] (f32 tensors only).
@@ -92,6 +92,12 @@ impl TensorStore {
                 .chunks_exact(4)
                 .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
                 .collect();
+            if let Some(i) = vals.iter().position(|v| !v.is_finite()) {
+                return Err(Error::format(
+                    path,
+                    format!("tensor `{name}` holds a non-finite value ({}) at {i}: refusing weights a diverged run left", vals[i]),
+                ));
+            }
             out.tensors.insert(name, (view.shape().to_vec(), vals));
         }
         Ok(out)

@@ -43,6 +43,16 @@ pub struct ExpertConfig {
     pub normalize_obs: bool,
 }
 
+impl ExpertConfig {
+    /// Checks ranges: PPO's, `total_env_steps` and `eval_episodes` ≥ 1, a positive reward scale.
+    pub fn validate(&self) -> Result<()> {
+        self.ppo.validate()?;
+        crate::error::at_least("total_env_steps", self.total_env_steps, 1)?;
+        crate::error::at_least("eval_episodes", self.eval_episodes, 1)?;
+        crate::error::positive("reward_scale", self.reward_scale as f64)
+    }
+}
+
 impl Default for ExpertConfig {
     fn default() -> Self {
         ExpertConfig {
@@ -178,6 +188,7 @@ pub fn train_expert(
     force: bool,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
 ) -> Result<ExpertRecord> {
+    config.validate()?;
     let (weights, record) = expert_paths(dir, mode);
     for p in [&weights, &record] {
         if p.exists() && !force {
@@ -257,7 +268,7 @@ fn save(dir: &Path, ppo: &Ppo, rec: &ExpertRecord) -> Result<()> {
     ppo.save_into(&mut store);
     store.save(&weights)?;
     let json = serde_json::to_string_pretty(rec).expect("record serialises");
-    std::fs::write(&record, json).map_err(|e| Error::io(&record, e))
+    crate::files::write_atomic(&record, json.as_bytes())
 }
 
 /// `(DIR/mode-K.safetensors, DIR/mode-K.json)`.

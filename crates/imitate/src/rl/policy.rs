@@ -53,6 +53,20 @@ pub struct PolicyConfig {
     pub squash: Squash,
 }
 
+impl PolicyConfig {
+    /// Checks ranges: widths ≥ 1, a finite initial log std.
+    pub fn validate(&self) -> Result<()> {
+        crate::error::widths("ppo.policy.hidden", &self.hidden)?;
+        if !self.init_log_std.is_finite() {
+            return Err(crate::Error::config(
+                "ppo.policy.init_log_std",
+                format!("{}: must be finite", self.init_log_std),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for PolicyConfig {
     fn default() -> Self {
         PolicyConfig {

@@ -116,29 +116,42 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
-    /// Checks ranges.
+    /// Checks ranges: counts ≥ 1, `minibatches` in `1..=n_envs·n_steps`, `clip`
+    /// in (0, 1], `gamma` and `gae_lambda` in [0, 1], weights ≥ 0, rates and
+    /// the gradient bound > 0.
     pub fn validate(&self) -> Result<()> {
-        let pos = |f: &str, ok: bool| {
-            if ok {
-                Ok(())
-            } else {
-                Err(Error::config(f, "must be positive"))
-            }
-        };
-        pos("ppo.n_envs", self.n_envs > 0)?;
-        pos("ppo.n_steps", self.n_steps > 0)?;
-        pos("ppo.epochs", self.epochs > 0)?;
-        pos(
-            "ppo.minibatches",
-            self.minibatches > 0 && self.minibatches <= self.n_envs * self.n_steps,
-        )?;
-        pos("ppo.clip", self.clip > 0.0)?;
-        pos("ppo.policy_lr", self.policy_lr > 0.0)?;
-        pos("ppo.value_lr", self.value_lr > 0.0)?;
-        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
-            return Err(Error::config("ppo.gamma/gae_lambda", "must lie in [0, 1]"));
+        use crate::error::{at_least, non_negative, positive, widths, within};
+        at_least("ppo.n_envs", self.n_envs, 1)?;
+        at_least("ppo.n_steps", self.n_steps, 1)?;
+        at_least("ppo.epochs", self.epochs, 1)?;
+        at_least("ppo.minibatches", self.minibatches, 1)?;
+        let rows = self.n_envs * self.n_steps;
+        if self.minibatches > rows {
+            return Err(Error::config(
+                "ppo.minibatches",
+                format!(
+                    "{}: must be ≤ the rows of a batch (n_envs × n_steps = {rows})",
+                    self.minibatches
+                ),
+            ));
         }
-        Ok(())
+        positive("ppo.clip", self.clip as f64)?;
+        within("ppo.clip", self.clip as f64, 0.0, 1.0)?;
+        within("ppo.gamma", self.gamma as f64, 0.0, 1.0)?;
+        within("ppo.gae_lambda", self.gae_lambda as f64, 0.0, 1.0)?;
+        non_negative("ppo.surrogate_coef", self.surrogate_coef)?;
+        non_negative("ppo.value_coef", self.value_coef)?;
+        non_negative("ppo.entropy_coef", self.entropy_coef)?;
+        positive("ppo.max_grad_norm", self.max_grad_norm as f64)?;
+        positive("ppo.policy_lr", self.policy_lr as f64)?;
+        positive("ppo.value_lr", self.value_lr as f64)?;
+        widths("ppo.value_hidden", &self.value_hidden)?;
+        let k = &self.kl_schedule;
+        positive("ppo.kl_schedule.target", k.target as f64)?;
+        within("ppo.kl_schedule.factor", k.factor as f64, 1.0, f64::MAX)?;
+        positive("ppo.kl_schedule.min_lr", k.min_lr as f64)?;
+        within("ppo.kl_schedule.max_lr", k.max_lr as f64, k.min_lr as f64, f64::MAX)?;
+        self.policy.validate()
     }
     /// Rows per iteration.
     pub fn batch_size(&self) -> usize {
