@@ -33,6 +33,21 @@ pub(crate) fn shared(
     })
 }
 
+/// What [`Sim::save_state`] keeps.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimState {
+    /// Simulation time.
+    pub time: f64,
+    /// Positions.
+    pub qpos: Vec<f64>,
+    /// Velocities.
+    pub qvel: Vec<f64>,
+    /// Actuator activations.
+    pub act: Vec<f64>,
+    /// The constraint solver's warm start.
+    pub qacc_warmstart: Vec<f64>,
+}
+
 /// A MuJoCo data instance on a shared model.
 pub struct Sim {
     /// This instance's state (it holds the model).
@@ -76,6 +91,43 @@ impl Sim {
         self.data.qpos_mut().copy_from_slice(qpos);
         self.data.qvel_mut().copy_from_slice(qvel);
         self.data.forward();
+    }
+
+    /// Everything `mj_step` continues from (time, positions, velocities,
+    /// actuator activations and the constraint solver's warm start), so that
+    /// a restored simulation steps bit for bit like the original.
+    pub fn save_state(&self) -> SimState {
+        let d = &self.data;
+        SimState {
+            time: d.ffi().time,
+            qpos: d.qpos().to_vec(),
+            qvel: d.qvel().to_vec(),
+            act: d.act().to_vec(),
+            qacc_warmstart: d.qacc_warmstart().to_vec(),
+        }
+    }
+
+    /// Restores a [`Sim::save_state`] (lengths checked), recomputing the
+    /// derived quantities with `mj_forward`.
+    pub fn load_state(&mut self, s: &SimState) -> Result<()> {
+        let d = &self.data;
+        let want = (d.qpos().len(), d.qvel().len(), d.act().len());
+        let got = (s.qpos.len(), s.qvel.len(), s.act.len());
+        if want != got || s.qacc_warmstart.len() != want.1 {
+            return Err(Error::Shape {
+                what: "saved simulation state (qpos, qvel, act)".into(),
+                expected: format!("{want:?}"),
+                got: format!("{got:?}"),
+            });
+        }
+        self.data.qpos_mut().copy_from_slice(&s.qpos);
+        self.data.qvel_mut().copy_from_slice(&s.qvel);
+        self.data.act_mut().copy_from_slice(&s.act);
+        // SAFETY: a plain field write on the data this Sim owns.
+        unsafe { self.data.ffi_mut().time = s.time };
+        self.data.forward();
+        self.data.qacc_warmstart_mut().copy_from_slice(&s.qacc_warmstart);
+        Ok(())
     }
 
     /// Applies `ctrl` unclipped and advances `frame_skip` physics steps.

@@ -1,10 +1,82 @@
 //! Seeded random numbers. Every random choice in the library draws from an
 //! [`Rng`] passed in explicitly, so a run is reproducible from its seed.
 
-use rand::{Rng as _, SeedableRng};
+use rand::{Rng as _, RngCore, SeedableRng};
 
-/// The generator used everywhere (xoshiro256++, fast and seedable).
-pub type Rng = rand::rngs::SmallRng;
+/// The generator used everywhere: xoshiro256++, the stream of `rand`'s
+/// `SmallRng` on 64-bit targets (tested equal), with its state readable so
+/// that a checkpoint can hold it and a resumed run draws the same numbers.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Rng {
+    s: [u64; 4],
+}
+
+impl Rng {
+    /// The generator's state, for a checkpoint.
+    pub fn state(&self) -> [u64; 4] {
+        self.s
+    }
+    /// A generator continuing from a saved [`Rng::state`] (an all-zero state,
+    /// which xoshiro cannot leave, is refused).
+    pub fn from_state(s: [u64; 4]) -> Option<Rng> {
+        (s != [0; 4]).then_some(Rng { s })
+    }
+}
+
+impl RngCore for Rng {
+    #[inline]
+    fn next_u32(&mut self) -> u32 {
+        (self.next_u64() >> 32) as u32
+    }
+
+    #[inline]
+    fn next_u64(&mut self) -> u64 {
+        let s = &mut self.s;
+        let out = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
+        let t = s[1] << 17;
+        s[2] ^= s[0];
+        s[3] ^= s[1];
+        s[1] ^= s[2];
+        s[0] ^= s[3];
+        s[2] ^= t;
+        s[3] = s[3].rotate_left(45);
+        out
+    }
+
+    fn fill_bytes(&mut self, dest: &mut [u8]) {
+        // Whole u64s little-endian, then the leading bytes of one more.
+        let mut chunks = dest.chunks_exact_mut(8);
+        for c in &mut chunks {
+            c.copy_from_slice(&self.next_u64().to_le_bytes());
+        }
+        let rest = chunks.into_remainder();
+        if !rest.is_empty() {
+            let n = rest.len();
+            rest.copy_from_slice(&self.next_u64().to_le_bytes()[..n]);
+        }
+    }
+
+    fn try_fill_bytes(&mut self, dest: &mut [u8]) -> Result<(), rand::Error> {
+        self.fill_bytes(dest);
+        Ok(())
+    }
+}
+
+impl SeedableRng for Rng {
+    type Seed = [u8; 32];
+
+    fn from_seed(seed: [u8; 32]) -> Rng {
+        if seed.iter().all(|&x| x == 0) {
+            return Self::seed_from_u64(0);
+        }
+        let mut s = [0u64; 4];
+        for (v, c) in s.iter_mut().zip(seed.chunks_exact(8)) {
+            *v = u64::from_le_bytes(c.try_into().expect("8 bytes"));
+        }
+        Rng { s }
+    }
+    // `seed_from_u64` is rand_core's default (PCG32 filling), as for `SmallRng`.
+}
 
 /// A generator from a seed.
 pub fn seeded(seed: u64) -> Rng {
@@ -50,4 +122,32 @@ pub fn categorical(rng: &mut Rng, weights: &[f32]) -> usize {
         r -= w;
     }
     weights.len() - 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::seq::SliceRandom;
+
+    #[test]
+    fn same_stream_as_rands_small_rng_and_resumable() {
+        for seed in [0u64, 1, 42, u64::MAX] {
+            let mut ours = seeded(seed);
+            let mut theirs = rand::rngs::SmallRng::seed_from_u64(seed);
+            for _ in 0..1000 {
+                assert_eq!(ours.next_u64(), theirs.next_u64());
+                assert_eq!(ours.gen::<f64>(), theirs.gen::<f64>());
+                assert_eq!(ours.gen_range(0..7usize), theirs.gen_range(0..7usize));
+                assert_eq!(ours.gen::<f32>(), theirs.gen::<f32>());
+            }
+            let (mut a, mut b): (Vec<u32>, Vec<u32>) = ((0..100).collect(), (0..100).collect());
+            a.shuffle(&mut ours);
+            b.shuffle(&mut theirs);
+            assert_eq!(a, b);
+            // A generator rebuilt from its state continues the same stream.
+            let mut back = Rng::from_state(ours.state()).unwrap();
+            assert_eq!(back.next_u64(), ours.next_u64());
+        }
+        assert!(Rng::from_state([0; 4]).is_none());
+    }
 }

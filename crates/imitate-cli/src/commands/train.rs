@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use imitate::algos::{train, TrainConfig, METHODS};
+use imitate::algos::{TrainConfig, METHODS};
 use imitate::data::{build::build_demo_set, DemoConfig, DemoSet};
 use imitate::experiment::RunDir;
 
@@ -52,6 +52,11 @@ pub struct Args {
     /// Skip the behaviour classifier and all evaluation.
     #[arg(long)]
     pub no_eval: bool,
+    /// Continue the interrupted run in RUN_DIR from its last resume point
+    /// (`checkpoints/resume.safetensors`, written every `resume_every`
+    /// iterations); the run ends as it would have without the interruption.
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "env_param", "algo", "demos", "config", "set", "env_steps", "seed", "out", "force", "no_eval"])]
+    pub resume: Option<PathBuf>,
 }
 
 /// Builds the run's config: the chosen method's defaults, then the file,
@@ -98,6 +103,9 @@ pub fn config(a: &Args) -> Result<TrainConfig> {
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
+    if let Some(dir) = &a.resume {
+        return resume(dir, ui);
+    }
     let mut cfg = config(&a)?;
     let make = imitate::env::factory(&cfg.env, &cfg.env_params)?;
     let spec = make()?.spec().clone();
@@ -114,11 +122,13 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         return Err(imitate::Error::Exists(out.clone()).into());
     }
     let (demos, built) = match &a.demos {
-        Some(p) => (
-            DemoSet::load_for(p, &spec)
-                .with_context(|| format!("loading demonstrations {}", p.display()))?,
-            false,
-        ),
+        Some(p) => {
+            let d = DemoSet::load_for(p, &spec)
+                .with_context(|| format!("loading demonstrations {}", p.display()))?;
+            // Where --resume finds them again, wherever it runs from.
+            cfg.demos = Some(std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()));
+            (d, false)
+        }
         None => {
             let mut env = make()?;
             let mut ex = imitate::rl::expert::demonstrator(&spec, None).context("no --demos given")?;
@@ -150,8 +160,55 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     if let Some(c) = &clf {
         c.save(&run.checkpoint("classifier"))?;
     }
-    let bc = matches!(imitate::algos::build(&cfg)?, imitate::algos::Algo::Bc(_));
-    let iters = match imitate::algos::build(&cfg)? {
+    fit(&cfg, &*make, &demos, clf.as_mut(), &mut run, None, ui)
+}
+
+/// `--resume RUN_DIR`: the run's own config, demonstrations and classifier,
+/// and its resume point.
+fn resume(dir: &std::path::Path, ui: &Ui) -> Result<()> {
+    let mut run = RunDir::open(dir)?;
+    let cfg = TrainConfig::from_run(&run)?;
+    if dir.join("summary.json").exists() {
+        anyhow::bail!("{} is a finished run (it has summary.json): nothing to resume", dir.display());
+    }
+    let point = run.checkpoint("resume");
+    if !point.exists() {
+        anyhow::bail!(
+            "{} has no resume point ({}): the run was stopped before its first one (resume_every = {}); \
+             start it again with `imitate train --force`",
+            dir.display(),
+            point.display(),
+            cfg.resume_every
+        );
+    }
+    let make = imitate::env::factory(&cfg.env, &cfg.env_params)?;
+    let spec = make()?.spec().clone();
+    let demo_path = cfg.demos.clone().unwrap_or_else(|| dir.join("demos.npz"));
+    let demos = DemoSet::load_for(&demo_path, &spec)
+        .with_context(|| format!("loading the run's demonstrations {}", demo_path.display()))?;
+    let clf_path = run.checkpoint("classifier");
+    let mut clf = match clf_path.exists() {
+        true => Some(imitate::metrics::BehaviourClassifier::load(&clf_path)?),
+        false => None,
+    };
+    let store = imitate::nn::TensorStore::load(&point)
+        .with_context(|| format!("loading the resume point {}", point.display()))?;
+    fit(&cfg, &*make, &demos, clf.as_mut(), &mut run, Some(&store), ui)
+}
+
+/// Trains (or continues) with a progress bar and reports the result.
+fn fit(
+    cfg: &TrainConfig,
+    make: &dyn Fn() -> imitate::Result<Box<dyn imitate::env::Env>>,
+    demos: &DemoSet,
+    clf: Option<&mut imitate::metrics::BehaviourClassifier>,
+    run: &mut RunDir,
+    resume: Option<&imitate::nn::TensorStore>,
+    ui: &Ui,
+) -> Result<()> {
+    let out = run.path().to_path_buf();
+    let bc = matches!(imitate::algos::build(cfg)?, imitate::algos::Algo::Bc(_));
+    let iters = match imitate::algos::build(cfg)? {
         imitate::algos::Algo::Bc(b) => b.epochs,
         imitate::algos::Algo::Adversarial(_) => cfg.iterations(),
     };
@@ -175,12 +232,12 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         ));
     }
     let pb = ui.bar(iters as u64, &cfg.algo);
-    let (summary, _) = train(
-        &cfg,
-        &*make,
-        &demos,
-        clf.as_mut(),
-        Some(&mut run),
+    let (summary, _) = imitate::algos::train_from(
+        cfg,
+        make,
+        demos,
+        clf,
+        Some(run),
         &mut |p| {
             let r = p.record;
             pb.set_position(r.iteration as u64 + 1);
@@ -202,6 +259,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
             r.iteration, r.reward_mean, r.disc.acc_policy, r.disc.acc_expert, r.disc.qc_labeled_acc, r.prior_max, r.ppo.approx_kl, r.ppo.policy_lr
         ));
         },
+        resume,
     )?;
     pb.finish_and_clear();
     match &summary.eval {

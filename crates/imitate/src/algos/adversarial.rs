@@ -19,7 +19,8 @@ use super::learner::Learner;
 use super::method::RowHeads;
 use super::prior::PriorTrainer;
 use super::record::{DiscStats, IterRecord, PhaseTimes};
-use super::run::{ensure_finite, Trainer};
+use super::run::{ensure_finite, get_meta, get_rng, put_meta, Trainer};
+use crate::nn::TensorStore;
 use super::TrainConfig;
 use crate::data::DemoSet;
 use crate::env::{EnvSpec, VecEnv};
@@ -316,6 +317,35 @@ impl Trainer for AdversarialTrainer {
 
     fn into_learner(self: Box<Self>) -> Learner {
         self.learner
+    }
+
+    fn save_state(&self, store: &mut TensorStore) -> Result<()> {
+        self.opt.save_into(store);
+        if let Some(p) = &self.prior {
+            p.optimizer_ref().save_into(store, "opt.prior");
+        }
+        self.learner.ppo.save_optimizers(store);
+        if let Some(m) = &self.learner.method {
+            m.save_optimizers(store);
+        }
+        put_meta(store, "state.rng", serde_json::json!(self.rng.state()));
+        put_meta(store, "state.envs", self.venv.state()?);
+        put_meta(store, "state.rollout", self.ro.state());
+        Ok(())
+    }
+
+    fn load_state(&mut self, store: &TensorStore) -> Result<()> {
+        self.opt.load_from(store)?;
+        if let Some(p) = &mut self.prior {
+            p.optimizer().load_from(store, "opt.prior")?;
+        }
+        self.learner.ppo.load_optimizers(store)?;
+        if let Some(m) = &mut self.learner.method {
+            m.load_optimizers(store)?;
+        }
+        self.rng = get_rng(store, "state.rng")?;
+        self.venv.set_state(&get_meta::<serde_json::Value>(store, "state.envs")?)?;
+        self.ro.set_state(&get_meta::<serde_json::Value>(store, "state.rollout")?)
     }
 
     fn steps_per_iteration(&self) -> usize {

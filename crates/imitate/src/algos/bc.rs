@@ -21,7 +21,8 @@ use serde::{Deserialize, Serialize};
 use super::config::positive;
 use super::learner::Learner;
 use super::record::{IterRecord, PhaseTimes};
-use super::run::{ensure_finite, Trainer};
+use super::run::{ensure_finite, get_meta, get_rng, put_meta, Trainer};
+use crate::nn::TensorStore;
 use super::{Algo, MethodConfig, TrainConfig};
 use crate::data::{DemoSet, Split, Transitions};
 use crate::env::EnvSpec;
@@ -214,5 +215,26 @@ impl Trainer for BcTrainer {
 
     fn into_learner(self: Box<Self>) -> Learner {
         self.learner
+    }
+
+    fn save_state(&self, store: &mut TensorStore) -> Result<()> {
+        self.opt.save_into(store, "opt.bc");
+        put_meta(store, "state.rng", serde_json::json!(self.rng.state()));
+        // The shuffle of each epoch permutes the last one's order.
+        put_meta(store, "state.order", serde_json::json!(self.order));
+        Ok(())
+    }
+
+    fn load_state(&mut self, store: &TensorStore) -> Result<()> {
+        self.opt.load_from(store, "opt.bc")?;
+        self.rng = get_rng(store, "state.rng")?;
+        let order: Vec<usize> = get_meta(store, "state.order")?;
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        if sorted != (0..self.rows.len()).collect::<Vec<_>>() {
+            return Err(crate::Error::config("resume", "the saved row order does not fit these demonstrations"));
+        }
+        self.order = order;
+        Ok(())
     }
 }

@@ -120,6 +120,13 @@ pub struct TrainConfig {
     pub threads: usize,
     /// Save a checkpoint every this many iterations (0: only the final one).
     pub checkpoint_every: usize,
+    /// Write the resume point `checkpoints/resume.safetensors` every this
+    /// many iterations (0: never; `imitate train --resume` continues from it).
+    pub resume_every: usize,
+    /// The demonstration file (absent: built with the env's scripted experts
+    /// into `RUN_DIR/demos.npz`); `--resume` reads it again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demos: Option<std::path::PathBuf>,
     /// The method's settings: the fields of its config struct (see its module).
     pub method: Table,
     /// PPO settings.
@@ -149,6 +156,8 @@ impl TrainConfig {
             env_threads: 1,
             threads: 2,
             checkpoint_every: 0,
+            resume_every: 10,
+            demos: None,
             method: (super::entry(algo)?.defaults)(),
             ppo: PpoConfig::default(),
             eval: EvalConfig::default(),
@@ -171,6 +180,12 @@ impl TrainConfig {
             Some(v) => return Err(Error::config("algo", format!("{v}: must be a string"))),
         };
         let mut t = to_table(&Self::for_method(&algo)?)?;
+        // Optional keys have no default to overlay: they are taken as given.
+        for k in ["demos"] {
+            if let Some(v) = over.get(k) {
+                t.insert(k.into(), v.clone());
+            }
+        }
         merge(&mut t, &over, "")?;
         for (k, v) in sets.iter().filter(|(k, _)| k != "algo") {
             set(&mut t, k, v.clone())?;

@@ -219,6 +219,31 @@ impl DiscOpt {
         }
     }
 
+    /// Adds every part's optimiser state under `opt.disc.*`.
+    pub fn save_into(&self, store: &mut crate::nn::TensorStore) {
+        self.body.save_into(store, "opt.disc.body");
+        self.d.save_into(store, "opt.disc.d");
+        if let Some(o) = &self.qc {
+            o.save_into(store, "opt.disc.qc");
+        }
+        if let Some(o) = &self.qe {
+            o.save_into(store, "opt.disc.qe");
+        }
+    }
+
+    /// Restores what [`DiscOpt::save_into`] wrote.
+    pub fn load_from(&mut self, store: &crate::nn::TensorStore) -> crate::Result<()> {
+        self.body.load_from(store, "opt.disc.body")?;
+        self.d.load_from(store, "opt.disc.d")?;
+        if let Some(o) = &mut self.qc {
+            o.load_from(store, "opt.disc.qc")?;
+        }
+        if let Some(o) = &mut self.qe {
+            o.load_from(store, "opt.disc.qe")?;
+        }
+        Ok(())
+    }
+
     /// The weight penalties of `c`, then one step of every part.
     pub fn step(&mut self, disc: &mut Discriminator, c: &DiscConfig, g: &mut DiscGrads) {
         l2_weights(&disc.body, c.weight_reg, &mut g.body);

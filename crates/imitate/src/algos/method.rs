@@ -138,4 +138,10 @@ pub trait Method: Send {
     fn load_from(&mut self, _store: &TensorStore) -> Result<()> {
         Ok(())
     }
+    /// Adds the state of its own optimisers, for resuming.
+    fn save_optimizers(&self, _store: &mut TensorStore) {}
+    /// Restores what [`Method::save_optimizers`] wrote.
+    fn load_optimizers(&mut self, _store: &TensorStore) -> Result<()> {
+        Ok(())
+    }
 }

@@ -40,6 +40,16 @@ impl PriorTrainer {
     }
 
     #[allow(clippy::too_many_arguments)]
+    /// The optimiser (its state is saved as `opt.prior` for resuming).
+    pub fn optimizer(&mut self) -> &mut Adam {
+        &mut self.opt
+    }
+
+    /// See [`PriorTrainer::optimizer`].
+    pub fn optimizer_ref(&self) -> &Adam {
+        &self.opt
+    }
+
     /// One PPO update that also steps θ; `pbar: [K]` is `Q^c`'s mean label
     /// distribution on the unlabeled expert data this iteration (empty: none).
     pub fn ppo_update(

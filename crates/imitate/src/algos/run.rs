@@ -14,6 +14,7 @@ use crate::data::DemoSet;
 use crate::env::Env;
 use crate::error::Result;
 use crate::experiment::RunDir;
+use crate::nn::TensorStore;
 use crate::metrics::{evaluate, BehaviourClassifier};
 use crate::rng::child_seed;
 
@@ -30,6 +31,32 @@ pub trait Trainer {
     fn learner(&mut self) -> &mut Learner;
     /// The networks, at the end.
     fn into_learner(self: Box<Self>) -> Learner;
+    /// Adds what the next iteration depends on beyond the weights:
+    /// optimiser moments, random states, env and rollout states.
+    fn save_state(&self, store: &mut TensorStore) -> Result<()>;
+    /// Restores what [`Trainer::save_state`] wrote.
+    fn load_state(&mut self, store: &TensorStore) -> Result<()>;
+}
+
+/// Puts a JSON value into a checkpoint's metadata.
+pub(crate) fn put_meta(store: &mut TensorStore, key: &str, v: serde_json::Value) {
+    store.metadata.insert(key.to_string(), v.to_string());
+}
+
+/// Reads a JSON value of a checkpoint's metadata.
+pub(crate) fn get_meta<T: serde::de::DeserializeOwned>(store: &TensorStore, key: &str) -> Result<T> {
+    let text = store
+        .metadata
+        .get(key)
+        .ok_or_else(|| crate::Error::config("resume", format!("the checkpoint lacks `{key}`")))?;
+    serde_json::from_str(text)
+        .map_err(|e| crate::Error::config("resume", format!("checkpoint field `{key}`: {e}")))
+}
+
+/// The random state of a checkpoint.
+pub(crate) fn get_rng(store: &TensorStore, key: &str) -> Result<crate::rng::Rng> {
+    crate::rng::Rng::from_state(get_meta(store, key)?)
+        .ok_or_else(|| crate::Error::config("resume", format!("`{key}` is an all-zero random state")))
 }
 
 /// Stops a run at the first non-finite number in `xs`, naming where it came
@@ -87,9 +114,25 @@ pub fn train(
     cfg: &TrainConfig,
     make_env: &dyn Fn() -> Result<Box<dyn Env>>,
     demos: &DemoSet,
+    classifier: Option<&mut BehaviourClassifier>,
+    run: Option<&mut RunDir>,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<(TrainSummary, Learner)> {
+    train_from(cfg, make_env, demos, classifier, run, progress, None)
+}
+
+/// [`train`], continuing from a resume checkpoint (`checkpoints/resume` of
+/// an interrupted run: weights, optimiser moments, random, env and rollout
+/// states, counters). The continued run ends bit for bit as an uninterrupted
+/// one would have; `metrics.csv` is cut back to the checkpoint's iterations.
+pub fn train_from(
+    cfg: &TrainConfig,
+    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
+    demos: &DemoSet,
     mut classifier: Option<&mut BehaviourClassifier>,
     mut run: Option<&mut RunDir>,
     progress: &mut dyn FnMut(&Progress),
+    resume: Option<&TensorStore>,
 ) -> Result<(TrainSummary, Learner)> {
     let start = Instant::now();
     cfg.validate()?;
@@ -101,8 +144,35 @@ pub fn train(
     };
     let iterations = trainer.iterations();
     let per_it = trainer.steps_per_iteration();
-    let mut summary = TrainSummary::start(&cfg.algo, &spec.id, classifier.as_deref());
-    for it in 0..iterations {
+    let (first, mut summary, wall0) = match resume {
+        None => (
+            0,
+            TrainSummary::start(&cfg.algo, &spec.id, classifier.as_deref()),
+            0.0,
+        ),
+        Some(st) => {
+            let algo: String = get_meta(st, "resume.algo")?;
+            if algo != cfg.algo {
+                return Err(crate::Error::config(
+                    "resume",
+                    format!("the checkpoint is of `{algo}`, the run's config says `{}`", cfg.algo),
+                ));
+            }
+            trainer.learner().load(st)?;
+            trainer.load_state(st)?;
+            let done: usize = get_meta(st, "resume.iterations")?;
+            if done >= iterations {
+                return Err(crate::Error::config("resume", "the checkpoint is past the run's last iteration"));
+            }
+            if let Some(rd) = run.as_deref_mut() {
+                rd.resume_metrics(done)?;
+            }
+            let summary: TrainSummary = get_meta(st, "resume.summary")?;
+            let wall0 = summary.wall_s;
+            (done, summary, wall0)
+        }
+    };
+    for it in first..iterations {
         let (mut rec, times) = trainer.iterate(it)?;
         summary.rollout_s += times.rollout_s;
         summary.disc_s += times.disc_s;
@@ -125,7 +195,12 @@ pub fn train(
             )?);
             summary.eval_s += te.elapsed().as_secs_f64();
         }
-        rec.wall_s = start.elapsed().as_secs_f64();
+        rec.wall_s = wall0 + start.elapsed().as_secs_f64();
+        if rec.eval.is_some() {
+            summary.eval = rec.eval.clone();
+        }
+        summary.env_steps = rec.env_steps;
+        summary.iterations = it + 1;
         if let Some(rd) = run.as_deref_mut() {
             rd.log(&rec.row())?;
             if cfg.checkpoint_every > 0 && (it + 1) % cfg.checkpoint_every == 0 {
@@ -134,24 +209,33 @@ pub fn train(
                     .to_store(cfg)?
                     .save(&rd.checkpoint(&format!("iter{:05}", it + 1)))?;
             }
-        }
-        if rec.eval.is_some() {
-            summary.eval = rec.eval.clone();
+            if cfg.resume_every > 0 && (it + 1) % cfg.resume_every == 0 && !last {
+                let mut st = trainer.learner().to_store(cfg)?;
+                trainer.save_state(&mut st)?;
+                put_meta(&mut st, "resume.algo", serde_json::json!(cfg.algo));
+                put_meta(&mut st, "resume.iterations", serde_json::json!(it + 1));
+                summary.wall_s = rec.wall_s;
+                put_meta(&mut st, "resume.summary", serde_json::to_value(&summary).map_err(|e| crate::Error::config("resume", e.to_string()))?);
+                st.save(&rd.checkpoint("resume"))?;
+            }
         }
         progress(&Progress {
             record: &rec,
             iterations,
         });
-        summary.env_steps = rec.env_steps;
-        summary.iterations = it + 1;
     }
-    summary.wall_s = start.elapsed().as_secs_f64();
+    summary.wall_s = wall0 + start.elapsed().as_secs_f64();
     summary.env_steps_per_s = summary.env_steps as f64 / summary.wall_s;
     let learner = trainer.into_learner();
     summary.prior = learner.latent.probs();
     if let Some(rd) = run {
         learner.to_store(cfg)?.save(&rd.checkpoint("final"))?;
         rd.write_summary(&summary)?;
+        // The run is complete: a stale resume point would only mislead.
+        let r = rd.checkpoint("resume");
+        if r.exists() {
+            std::fs::remove_file(&r).map_err(|e| crate::Error::io(&r, e))?;
+        }
     }
     Ok((summary, learner))
 }

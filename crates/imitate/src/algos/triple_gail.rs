@@ -183,6 +183,17 @@ impl Method for TripleGail {
             None => Ok(()),
         }
     }
+    fn save_optimizers(&self, store: &mut TensorStore) {
+        if let Some(sel) = &self.selector {
+            sel.opt.save_into(store, "opt.selector");
+        }
+    }
+    fn load_optimizers(&mut self, store: &TensorStore) -> Result<()> {
+        match &mut self.selector {
+            Some(sel) => sel.opt.load_from(store, "opt.selector"),
+            None => Ok(()),
+        }
+    }
 }
 
 /// Triple-GAIL's part of a discriminator step: `D`'s fake triples from the

@@ -78,6 +78,32 @@ pub trait Env: Send {
     fn goal_distance(&self) -> Option<f64> {
         None
     }
+    /// The running episode's full state, for a checkpoint from which a run
+    /// continues bit for bit (`None`: this env cannot be checkpointed).
+    fn state(&self) -> Option<serde_json::Value> {
+        None
+    }
+    /// Restores a [`Env::state`].
+    fn set_state(&mut self, _state: &serde_json::Value) -> Result<()> {
+        Err(Error::Env {
+            env: self.spec().id.clone(),
+            why: "this env cannot restore a saved state".into(),
+        })
+    }
+}
+
+/// Reads a field of a saved env state, naming the env on failure.
+pub fn state_field<T: serde::de::DeserializeOwned>(
+    env: &str,
+    state: &serde_json::Value,
+    key: &str,
+) -> Result<T> {
+    serde_json::from_value(state.get(key).cloned().unwrap_or(serde_json::Value::Null)).map_err(
+        |e| Error::Env {
+            env: env.to_string(),
+            why: format!("saved state field `{key}`: {e}"),
+        },
+    )
 }
 
 /// Builds identical fresh environments (one per parallel worker).

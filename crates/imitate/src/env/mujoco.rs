@@ -389,6 +389,48 @@ impl Env for MultiGoalEnv {
         self.goal_dist()
     }
 
+    fn state(&self) -> Option<serde_json::Value> {
+        let s = self.gym.sim.save_state();
+        Some(serde_json::json!({
+            "mode": self.mode,
+            "t": self.t,
+            "rng": self.rng.state(),
+            "time": s.time,
+            "qpos": s.qpos,
+            "qvel": s.qvel,
+            "act": s.act,
+            "qacc_warmstart": s.qacc_warmstart,
+        }))
+    }
+
+    fn set_state(&mut self, s: &serde_json::Value) -> Result<()> {
+        let id = self.spec.id.clone();
+        let get = |k: &str| -> Result<Vec<f64>> { super::state_field(&id, s, k) };
+        let mode: usize = super::state_field(&id, s, "mode")?;
+        if mode >= self.spec.num_modes {
+            return Err(Error::Env {
+                env: id,
+                why: format!("saved mode {mode} out of range"),
+            });
+        }
+        let rng: [u64; 4] = super::state_field(&id, s, "rng")?;
+        let sim = imitate_mujoco::sim::SimState {
+            time: super::state_field(&id, s, "time")?,
+            qpos: get("qpos")?,
+            qvel: get("qvel")?,
+            act: get("act")?,
+            qacc_warmstart: get("qacc_warmstart")?,
+        };
+        self.gym.sim.load_state(&sim)?;
+        self.rng = Rng::from_state(rng).ok_or_else(|| Error::Env {
+            env: id.clone(),
+            why: "saved random state is all zero".into(),
+        })?;
+        self.t = super::state_field(&id, s, "t")?;
+        self.mode = mode;
+        Ok(())
+    }
+
     fn position(&self) -> Option<[f32; 2]> {
         let p = match &self.task {
             Task::Reacher(_) => self.gym.body_pos(0),

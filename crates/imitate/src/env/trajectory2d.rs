@@ -250,6 +250,33 @@ impl Env for Trajectory2d {
     fn position(&self) -> Option<[f32; 2]> {
         Some([self.pos[0] as f32, self.pos[1] as f32])
     }
+
+    fn state(&self) -> Option<serde_json::Value> {
+        Some(serde_json::json!({
+            "pos": self.pos,
+            "heading": self.heading,
+            "hist": self.hist,
+            "t": self.t,
+            "mode": self.mode,
+        }))
+    }
+
+    fn set_state(&mut self, s: &serde_json::Value) -> Result<()> {
+        let hist: Vec<[f64; 2]> = super::state_field("trajectory2d", s, "hist")?;
+        let mode: usize = super::state_field("trajectory2d", s, "mode")?;
+        if hist.len() != self.hist.len() || mode >= self.cfg.num_modes {
+            return Err(Error::Env {
+                env: "trajectory2d".into(),
+                why: "saved state does not fit this env's parameters".into(),
+            });
+        }
+        self.pos = super::state_field("trajectory2d", s, "pos")?;
+        self.heading = super::state_field("trajectory2d", s, "heading")?;
+        self.t = super::state_field("trajectory2d", s, "t")?;
+        self.hist = hist;
+        self.mode = mode;
+        Ok(())
+    }
 }
 
 /// Stochastic scripted circle-follower: heads along the tangent of its circle

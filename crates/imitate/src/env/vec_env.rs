@@ -74,6 +74,42 @@ impl VecEnv {
         self.envs[i].as_ref()
     }
 
+    /// Every env's running episode, the current observations and the
+    /// episode counters that seed the next resets (see [`Env::state`]).
+    pub fn state(&self) -> crate::Result<serde_json::Value> {
+        let envs = self
+            .envs
+            .iter()
+            .map(|e| {
+                e.state().ok_or_else(|| crate::Error::Env {
+                    env: self.spec.id.clone(),
+                    why: "this env cannot save its state, so the run cannot be checkpointed for resuming".into(),
+                })
+            })
+            .collect::<crate::Result<Vec<_>>>()?;
+        Ok(serde_json::json!({ "obs": self.obs, "episodes": self.episodes, "envs": envs }))
+    }
+
+    /// Restores a [`VecEnv::state`].
+    pub fn set_state(&mut self, s: &serde_json::Value) -> crate::Result<()> {
+        let id = self.spec.id.clone();
+        let obs: Vec<f32> = super::state_field(&id, s, "obs")?;
+        let episodes: Vec<u64> = super::state_field(&id, s, "episodes")?;
+        let envs: Vec<serde_json::Value> = super::state_field(&id, s, "envs")?;
+        if obs.len() != self.obs.len() || episodes.len() != self.envs.len() || envs.len() != self.envs.len() {
+            return Err(crate::Error::Env {
+                env: id,
+                why: format!("saved state is for another number of envs (this run has {})", self.envs.len()),
+            });
+        }
+        for (e, st) in self.envs.iter_mut().zip(&envs) {
+            e.set_state(st)?;
+        }
+        self.obs = obs;
+        self.episodes = episodes;
+        Ok(())
+    }
+
     fn next_seed(seed: u64, i: usize, episodes: &mut u64) -> u64 {
         *episodes += 1;
         child_seed(seed, ((i as u64) << 32) | *episodes)

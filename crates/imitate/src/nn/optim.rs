@@ -61,6 +61,33 @@ impl Adam {
         }
     }
 
+    /// Adds the moments (`{prefix}.m`, `{prefix}.v`) and the step count and
+    /// learning rate (metadata `{prefix}`) to a checkpoint.
+    pub fn save_into(&self, store: &mut super::TensorStore, prefix: &str) {
+        store.insert(format!("{prefix}.m"), vec![self.m.len()], &self.m);
+        store.insert(format!("{prefix}.v"), vec![self.v.len()], &self.v);
+        store.metadata.insert(
+            prefix.to_string(),
+            serde_json::json!({ "t": self.t, "lr": self.config.lr }).to_string(),
+        );
+    }
+
+    /// Restores what [`Adam::save_into`] wrote (same parameter count).
+    pub fn load_from(&mut self, store: &super::TensorStore, prefix: &str) -> crate::Result<()> {
+        let n = self.m.len();
+        self.m.copy_from_slice(store.get(&format!("{prefix}.m"), &[n])?);
+        self.v.copy_from_slice(store.get(&format!("{prefix}.v"), &[n])?);
+        let bad = || crate::Error::config(prefix, "checkpoint lacks this optimiser's step count");
+        let meta: serde_json::Value = store
+            .metadata
+            .get(prefix)
+            .and_then(|s| serde_json::from_str(s).ok())
+            .ok_or_else(bad)?;
+        self.t = meta["t"].as_u64().and_then(|t| u32::try_from(t).ok()).ok_or_else(bad)?;
+        self.config.lr = meta["lr"].as_f64().ok_or_else(bad)? as f32;
+        Ok(())
+    }
+
     /// One update of `params` with `grads` (same length as at construction).
     pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
         assert!(params.len() == self.m.len() && grads.len() == self.m.len());

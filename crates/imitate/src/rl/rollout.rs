@@ -162,6 +162,31 @@ impl Rollout {
         self.obs_dim + self.latent_dim
     }
 
+    /// The running episodes' codes and returns (what carries over between
+    /// collections), for a checkpoint.
+    pub fn state(&self) -> serde_json::Value {
+        serde_json::json!({
+            "cur_latent": self.cur_latent,
+            "running": self.running,
+            "started": self.started,
+        })
+    }
+
+    /// Restores a [`Rollout::state`].
+    pub fn set_state(&mut self, s: &serde_json::Value) -> crate::Result<()> {
+        let f = |k: &str| s.get(k).cloned().unwrap_or(serde_json::Value::Null);
+        let bad = |e: serde_json::Error| crate::Error::config("rollout state", e.to_string());
+        let cur: Vec<f32> = serde_json::from_value(f("cur_latent")).map_err(bad)?;
+        let running: Vec<(f32, f32, usize)> = serde_json::from_value(f("running")).map_err(bad)?;
+        if cur.len() != self.cur_latent.len() || running.len() != self.running.len() {
+            return Err(crate::Error::config("rollout state", "saved for another env count or latent width"));
+        }
+        self.started = serde_json::from_value(f("started")).map_err(bad)?;
+        self.cur_latent = cur;
+        self.running = running;
+        Ok(())
+    }
+
     /// Forgets the running episodes: the next collection resets every env.
     pub fn restart(&mut self) {
         self.started = false;

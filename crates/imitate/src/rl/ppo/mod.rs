@@ -396,6 +396,21 @@ impl Ppo {
         self.policy.load_from(store)?;
         self.value.load("value", store)
     }
+
+    /// Adds the optimisers' state (moments, step counts, the learning rates
+    /// the KL schedule moved) under `opt.ppo.*`, for resuming.
+    pub fn save_optimizers(&self, store: &mut TensorStore) {
+        self.pi_opt.save_into(store, "opt.ppo.policy");
+        self.std_opt.save_into(store, "opt.ppo.log_std");
+        self.v_opt.save_into(store, "opt.ppo.value");
+    }
+
+    /// Restores what [`Ppo::save_optimizers`] wrote.
+    pub fn load_optimizers(&mut self, store: &TensorStore) -> Result<()> {
+        self.pi_opt.load_from(store, "opt.ppo.policy")?;
+        self.std_opt.load_from(store, "opt.ppo.log_std")?;
+        self.v_opt.load_from(store, "opt.ppo.value")
+    }
 }
 
 /// One value-network step on `x: [m, in]` toward `ret: [m]`; returns the MSE.

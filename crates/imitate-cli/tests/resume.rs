@@ -1,0 +1,170 @@
+//! Resume after `kill -9`: a real `imitate train` child is killed with SIGKILL
+//! at pseudo-random moments (a bounded number of times), continued with
+//! `imitate train --resume`, and must end exactly as an uninterrupted run:
+//! every `metrics.csv` column but `wall_s`, and every final tensor, bit for bit.
+
+mod common;
+use common::imitate;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const RUN: &[&str] = &[
+    "--env-steps",
+    "38400",
+    "--seed",
+    "5",
+    "--set",
+    "ppo.n_envs=16",
+    "--set",
+    "ppo.n_steps=60",
+    "--set",
+    "ppo.epochs=3",
+    "--set",
+    "method.disc.updates=4",
+    "--set",
+    "method.disc.batch=64",
+    "--set",
+    "eval.steps_per_code=120",
+    "--set",
+    "eval.repeats=1",
+    "--set",
+    "eval.every_env_steps=4800",
+    "--set",
+    "classifier.epochs=1",
+    "--set",
+    "resume_every=1",
+    "--set",
+    "method.rim_ramp_start=2",
+    "--set",
+    "method.rim_ramp_len=4",
+    "-q",
+];
+
+/// `metrics.csv` without `wall_s`, and the final tensors' bits.
+fn outcome(run: &Path) -> (Vec<String>, Vec<(String, Vec<u32>)>) {
+    let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let wall = header.iter().position(|h| *h == "wall_s").unwrap();
+    let rows = lines
+        .map(|l| {
+            let mut v: Vec<&str> = l.split(',').collect();
+            v.remove(wall);
+            v.join(",")
+        })
+        .collect();
+    let st = imitate::nn::TensorStore::load(&run.join("checkpoints/final.safetensors")).unwrap();
+    let tensors = st
+        .tensors
+        .into_iter()
+        .map(|(n, (_, v))| (n, v.iter().map(|x| x.to_bits()).collect()))
+        .collect();
+    (rows, tensors)
+}
+
+/// Starts `args` and kills it with SIGKILL after `after`; true if it was
+/// still running (i.e. really interrupted).
+fn kill_after(dir: &Path, args: &[&str], after: Duration) -> bool {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_imitate"))
+        .args(args)
+        .current_dir(dir)
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while t.elapsed() < after {
+        if child.try_wait().unwrap().is_some() {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    true
+}
+
+/// Trains uninterrupted and killed-and-resumed runs with `extra` arguments
+/// after [`RUN`] on `demos` (arguments of `imitate demos`), and compares them.
+fn kill_and_resume(demos: &[&str], extra: &[&str]) {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    let mut args = vec!["demos", "--out", "d.npz", "-q"];
+    args.extend_from_slice(demos);
+    let (ok, log) = imitate(d, &args);
+    assert!(ok, "{log}");
+    let mut full = vec!["train", "--demos", "d.npz", "--out", "full"];
+    full.extend_from_slice(RUN);
+    full.extend_from_slice(extra);
+    let t0 = Instant::now();
+    let (ok, log) = imitate(d, &full);
+    assert!(ok, "{log}");
+    let whole = t0.elapsed();
+    let want = outcome(&d.join("full"));
+
+    let mut fresh = vec!["train", "--demos", "d.npz", "--out", "cut", "--force"];
+    fresh.extend_from_slice(RUN);
+    fresh.extend_from_slice(extra);
+    let resume = ["train", "--resume", "cut", "-q"];
+    // Kill moments: a fixed pseudo-random sequence within the run's length.
+    let mut x = 0x9e37_79b9_u64;
+    let (mut interrupted, mut resumed) = (0, 0);
+    let mut started = false;
+    for _ in 0..5 {
+        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let frac = 0.1 + 0.35 * ((x >> 33) as f64 / (1u64 << 31) as f64);
+        let after = whole.mul_f64(frac);
+        let can_resume = started && d.join("cut/checkpoints/resume.safetensors").exists();
+        let args: &[&str] = if can_resume { &resume } else { &fresh };
+        interrupted += kill_after(d, args, after) as usize;
+        resumed += can_resume as usize;
+        started = true;
+        if d.join("cut/summary.json").exists() {
+            break;
+        }
+    }
+    // Finish: continue from the last resume point (or start over if none was written).
+    if !d.join("cut/summary.json").exists() {
+        let args: &[&str] = if d.join("cut/checkpoints/resume.safetensors").exists() {
+            &resume
+        } else {
+            &fresh
+        };
+        resumed += (args == resume) as usize;
+        let (ok, log) = imitate(d, args);
+        assert!(ok, "{log}");
+    }
+    eprintln!("{interrupted} kills of a running process, {resumed} resumes; uninterrupted run {whole:?}");
+    assert!(interrupted >= 2, "only {interrupted} kills hit a running process");
+    assert!(resumed >= 2, "only {resumed} resumes");
+    let got = outcome(&d.join("cut"));
+    assert_eq!(got.0.len(), want.0.len(), "metrics rows");
+    for (i, (a, b)) in got.0.iter().zip(&want.0).enumerate() {
+        assert_eq!(a, b, "metrics row {i} differs after {interrupted} kills");
+    }
+    assert_eq!(got.1, want.1, "final tensors differ after {interrupted} kills");
+    // A finished run has nothing to resume; the resume point is gone.
+    assert!(!d.join("cut/checkpoints/resume.safetensors").exists());
+    let (ok, log) = imitate(d, &resume);
+    assert!(!ok && log.contains("finished"), "{log}");
+}
+
+#[test]
+fn a_run_killed_at_random_points_resumes_to_the_same_end() {
+    kill_and_resume(&["--per-mode", "600", "--label-fraction", "0.05"], &[]);
+}
+
+/// The MuJoCo envs' state (positions, velocities, the solver's warm start,
+/// the episode's random stream) survives a kill too.
+#[test]
+fn a_killed_mujoco_run_resumes_to_the_same_end() {
+    if !cfg!(feature = "mujoco") {
+        eprintln!("skipped: built without the mujoco feature");
+        return;
+    }
+    let experts = concat!(env!("CARGO_MANIFEST_DIR"), "/../../experts/walker2d");
+    kill_and_resume(
+        &["--env", "walker2d", "--per-mode", "1000", "--label-fraction", "0.1", "--experts", experts],
+        &["--env", "walker2d", "--set", "total_env_steps=15360", "--set", "ppo.n_envs=8", "--set", "ppo.n_steps=64"],
+    );
+}
