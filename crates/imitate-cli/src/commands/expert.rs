@@ -50,6 +50,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     if let Some(n) = a.env_steps {
         cfg.total_env_steps = n;
     }
+    cfg.validate()?;
     let make = imitate::env::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
     let dir = a
         .out

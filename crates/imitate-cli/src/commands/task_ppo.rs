@@ -25,6 +25,7 @@ pub struct Args {
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let cfg: PpoConfig = imitate::experiment::overrides::apply(&PpoConfig::default(), &a.set)?;
+    cfg.validate()?;
     let make = imitate::env::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
     let pb = ui.bar(a.iterations as u64, "ppo");
     let t = std::time::Instant::now();

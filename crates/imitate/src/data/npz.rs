@@ -184,10 +184,14 @@ impl Array {
                     .map_err(|_| format!("`{name}`: bad shape `{inner}`"))
             })
             .collect::<std::result::Result<Vec<_>, _>>()?;
-        let n: usize = shape.iter().product();
+        // A corrupted header can promise any size: multiply without overflow.
+        let n: usize = shape
+            .iter()
+            .try_fold(1usize, |a, &b| a.checked_mul(b))
+            .ok_or(format!("`{name}`: shape {shape:?} is too large"))?;
         let body = &bytes[start + hlen..];
         let need = |w: usize| -> std::result::Result<(), String> {
-            if body.len() < n * w {
+            if n.checked_mul(w).is_none_or(|bytes| body.len() < bytes) {
                 Err(format!(
                     "`{name}`: data is shorter than its shape {shape:?}"
                 ))
@@ -285,6 +289,7 @@ pub fn write_npz(path: &Path, arrays: &BTreeMap<String, Array>) -> Result<()> {
 /// Reads every array of an `.npz` file (stored, i.e. uncompressed, members).
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, Array>> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file))
         .map_err(|e| Error::format(path, format!("not an .npz (zip) file: {e}")))?;
     let mut out = BTreeMap::new();
@@ -293,7 +298,8 @@ pub fn read_npz(path: &Path) -> Result<BTreeMap<String, Array>> {
             Error::format(path, format!("cannot read member {i} (compressed npz files are not supported; use numpy.savez, not savez_compressed): {e}"))
         })?;
         let name = f.name().trim_end_matches(".npy").to_string();
-        let mut buf = Vec::with_capacity(f.size() as usize);
+        // The member's declared size can be corrupt: never reserve more than the file holds.
+        let mut buf = Vec::with_capacity(f.size().min(file_len) as usize);
         f.read_to_end(&mut buf).map_err(|e| Error::io(path, e))?;
         let arr = Array::from_npy(&buf, &name).map_err(|m| Error::format(path, m))?;
         out.insert(name, arr);
