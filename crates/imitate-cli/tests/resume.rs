@@ -168,3 +168,40 @@ fn a_killed_mujoco_run_resumes_to_the_same_end() {
         &["--env", "walker2d", "--set", "total_env_steps=15360", "--set", "ppo.n_envs=8", "--set", "ppo.n_steps=64"],
     );
 }
+
+/// `imitate expert --resume`: the expert's PPO (with observation
+/// normalisation) killed and continued ends with the same weights.
+#[test]
+fn a_killed_expert_training_resumes_to_the_same_expert() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    let args = |out: &'static str| -> Vec<&'static str> {
+        vec![
+            "expert", "--mode", "1", "--env-steps", "61440", "--out", out, "-q", "--set", "ppo.n_envs=8",
+            "--set", "ppo.n_steps=64", "--set", "ppo.minibatches=4", "--set", "resume_every=1", "--set",
+            "normalize_obs=true",
+        ]
+    };
+    let t0 = Instant::now();
+    let (ok, log) = imitate(d, &args("full"));
+    assert!(ok, "{log}");
+    let whole = t0.elapsed();
+    let mut kills = 0;
+    for (i, frac) in [0.3, 0.25, 0.3].iter().enumerate() {
+        let mut a = args("cut");
+        if i > 0 && d.join("cut/mode-1.resume.safetensors").exists() {
+            a = vec!["expert", "--mode", "1", "--out", "cut", "--resume", "-q"];
+        }
+        kills += kill_after(d, &a, whole.mul_f64(*frac)) as usize;
+    }
+    let (ok, log) = imitate(d, &["expert", "--mode", "1", "--out", "cut", "--resume", "-q"]);
+    assert!(ok, "{log}");
+    eprintln!("expert: {kills} kills; uninterrupted {whole:?}");
+    assert!(kills >= 2, "only {kills} kills hit a running process");
+    let w = |p: &str| imitate::nn::TensorStore::load(&d.join(p)).unwrap().tensors;
+    assert_eq!(w("cut/mode-1.safetensors"), w("full/mode-1.safetensors"));
+    let rec = |p: &str| imitate::rl::expert::read_record(&d.join(p), 1).unwrap();
+    assert_eq!(rec("cut").eval_return, rec("full").eval_return);
+    assert_eq!(rec("cut").obs_norm, rec("full").obs_norm);
+    assert!(!d.join("cut/mode-1.resume.safetensors").exists());
+}

@@ -95,6 +95,19 @@ impl Error {
     }
 }
 
+/// Stops a run at the first non-finite number in `xs`, naming where it came
+/// from: the phase, the iteration and the quantity.
+pub fn ensure_finite(phase: &str, it: usize, what: &str, xs: &[f32]) -> Result<()> {
+    match xs.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(Error::NonFinite(format!(
+            "{phase} phase of iteration {it}: {what} (entry {i} is {}); the last checkpoint \
+             written stays as it was (lower the learning rates?)",
+            xs[i]
+        ))),
+    }
+}
+
 /// Refuses a count below `min`.
 pub fn at_least(field: &str, v: usize, min: usize) -> Result<()> {
     if v >= min {

@@ -33,6 +33,11 @@ pub struct Args {
     /// Do not train: evaluate the stored expert of --mode (deterministic, 20 episodes).
     #[arg(long)]
     pub eval_only: bool,
+    /// Continue the interrupted training of --mode from its resume point
+    /// (OUT/mode-K.resume.safetensors, written every `resume_every`
+    /// iterations), with the settings and seed it started with.
+    #[arg(long, conflicts_with_all = ["set", "env_steps", "seed", "force", "eval_only"])]
+    pub resume: bool,
 }
 
 fn describe(goal: Option<f64>, pos: Option<[f64; 2]>) -> String {
@@ -72,14 +77,20 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     }
     let iters = cfg.total_env_steps.div_ceil(cfg.ppo.batch_size()).max(1);
     let pb = ui.bar(iters as u64, "expert");
-    let rec = train_expert(&*make, a.mode, &cfg, a.seed, &dir, a.force, &mut |p| {
+    let mut on_iter = |p: &imitate::rl::sanity::TaskRewardProgress| {
         pb.set_position(p.iteration as u64 + 1);
         pb.set_message(format!("reward/step {:.3}", p.mean_eval_reward));
         ui.detail(format!(
             "iter {} steps {} eval_reward/step {:.4} kl {:.4}",
             p.iteration, p.env_steps, p.mean_eval_reward, p.ppo.approx_kl
         ));
-    })?;
+    };
+    let rec = if a.resume {
+        imitate::rl::expert::resume_expert(&*make, a.mode, &dir, &mut on_iter)?
+    } else {
+        train_expert(&*make, a.mode, &cfg, a.seed, &dir, a.force, &mut on_iter)?
+    };
+    let cfg = rec.config.clone();
     pb.finish_and_clear();
     ui.info(format!(
         "{} mode {}: return {:.2} over {:.0} steps{} (deterministic, {} episodes); trained {} steps in {:.1}s -> {}",

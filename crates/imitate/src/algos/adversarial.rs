@@ -19,7 +19,8 @@ use super::learner::Learner;
 use super::method::RowHeads;
 use super::prior::PriorTrainer;
 use super::record::{DiscStats, IterRecord, PhaseTimes};
-use super::run::{ensure_finite, get_meta, get_rng, put_meta, Trainer};
+use super::run::Trainer;
+use crate::error::ensure_finite;
 use crate::nn::TensorStore;
 use super::TrainConfig;
 use crate::data::DemoSet;
@@ -328,9 +329,9 @@ impl Trainer for AdversarialTrainer {
         if let Some(m) = &self.learner.method {
             m.save_optimizers(store);
         }
-        put_meta(store, "state.rng", serde_json::json!(self.rng.state()));
-        put_meta(store, "state.envs", self.venv.state()?);
-        put_meta(store, "state.rollout", self.ro.state());
+        store.put_json("state.rng", serde_json::json!(self.rng.state()));
+        store.put_json("state.envs", self.venv.state()?);
+        store.put_json("state.rollout", self.ro.state());
         Ok(())
     }
 
@@ -343,9 +344,9 @@ impl Trainer for AdversarialTrainer {
         if let Some(m) = &mut self.learner.method {
             m.load_optimizers(store)?;
         }
-        self.rng = get_rng(store, "state.rng")?;
-        self.venv.set_state(&get_meta::<serde_json::Value>(store, "state.envs")?)?;
-        self.ro.set_state(&get_meta::<serde_json::Value>(store, "state.rollout")?)
+        self.rng = store.get_rng("state.rng")?;
+        self.venv.set_state(&store.get_json::<serde_json::Value>("state.envs")?)?;
+        self.ro.set_state(&store.get_json::<serde_json::Value>("state.rollout")?)
     }
 
     fn steps_per_iteration(&self) -> usize {

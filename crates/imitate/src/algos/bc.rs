@@ -21,7 +21,8 @@ use serde::{Deserialize, Serialize};
 use super::config::positive;
 use super::learner::Learner;
 use super::record::{IterRecord, PhaseTimes};
-use super::run::{ensure_finite, get_meta, get_rng, put_meta, Trainer};
+use super::run::Trainer;
+use crate::error::ensure_finite;
 use crate::nn::TensorStore;
 use super::{Algo, MethodConfig, TrainConfig};
 use crate::data::{DemoSet, Split, Transitions};
@@ -219,16 +220,16 @@ impl Trainer for BcTrainer {
 
     fn save_state(&self, store: &mut TensorStore) -> Result<()> {
         self.opt.save_into(store, "opt.bc");
-        put_meta(store, "state.rng", serde_json::json!(self.rng.state()));
+        store.put_json("state.rng", serde_json::json!(self.rng.state()));
         // The shuffle of each epoch permutes the last one's order.
-        put_meta(store, "state.order", serde_json::json!(self.order));
+        store.put_json("state.order", serde_json::json!(self.order));
         Ok(())
     }
 
     fn load_state(&mut self, store: &TensorStore) -> Result<()> {
         self.opt.load_from(store, "opt.bc")?;
-        self.rng = get_rng(store, "state.rng")?;
-        let order: Vec<usize> = get_meta(store, "state.order")?;
+        self.rng = store.get_rng("state.rng")?;
+        let order: Vec<usize> = store.get_json("state.order")?;
         let mut sorted = order.clone();
         sorted.sort_unstable();
         if sorted != (0..self.rows.len()).collect::<Vec<_>>() {

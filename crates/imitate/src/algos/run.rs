@@ -38,40 +38,6 @@ pub trait Trainer {
     fn load_state(&mut self, store: &TensorStore) -> Result<()>;
 }
 
-/// Puts a JSON value into a checkpoint's metadata.
-pub(crate) fn put_meta(store: &mut TensorStore, key: &str, v: serde_json::Value) {
-    store.metadata.insert(key.to_string(), v.to_string());
-}
-
-/// Reads a JSON value of a checkpoint's metadata.
-pub(crate) fn get_meta<T: serde::de::DeserializeOwned>(store: &TensorStore, key: &str) -> Result<T> {
-    let text = store
-        .metadata
-        .get(key)
-        .ok_or_else(|| crate::Error::config("resume", format!("the checkpoint lacks `{key}`")))?;
-    serde_json::from_str(text)
-        .map_err(|e| crate::Error::config("resume", format!("checkpoint field `{key}`: {e}")))
-}
-
-/// The random state of a checkpoint.
-pub(crate) fn get_rng(store: &TensorStore, key: &str) -> Result<crate::rng::Rng> {
-    crate::rng::Rng::from_state(get_meta(store, key)?)
-        .ok_or_else(|| crate::Error::config("resume", format!("`{key}` is an all-zero random state")))
-}
-
-/// Stops a run at the first non-finite number in `xs`, naming where it came
-/// from: the phase, the iteration and the quantity.
-pub fn ensure_finite(phase: &str, it: usize, what: &str, xs: &[f32]) -> Result<()> {
-    match xs.iter().position(|x| !x.is_finite()) {
-        None => Ok(()),
-        Some(i) => Err(crate::Error::NonFinite(format!(
-            "{phase} phase of iteration {it}: {what} (entry {i} is {}); the last checkpoint \
-             written stays as it was (lower the learning rates?)",
-            xs[i]
-        ))),
-    }
-}
-
 /// What [`train`] reports after each iteration.
 pub struct Progress<'a> {
     /// The iteration's record.
@@ -151,7 +117,7 @@ pub fn train_from(
             0.0,
         ),
         Some(st) => {
-            let algo: String = get_meta(st, "resume.algo")?;
+            let algo: String = st.get_json("resume.algo")?;
             if algo != cfg.algo {
                 return Err(crate::Error::config(
                     "resume",
@@ -160,14 +126,14 @@ pub fn train_from(
             }
             trainer.learner().load(st)?;
             trainer.load_state(st)?;
-            let done: usize = get_meta(st, "resume.iterations")?;
+            let done: usize = st.get_json("resume.iterations")?;
             if done >= iterations {
                 return Err(crate::Error::config("resume", "the checkpoint is past the run's last iteration"));
             }
             if let Some(rd) = run.as_deref_mut() {
                 rd.resume_metrics(done)?;
             }
-            let summary: TrainSummary = get_meta(st, "resume.summary")?;
+            let summary: TrainSummary = st.get_json("resume.summary")?;
             let wall0 = summary.wall_s;
             (done, summary, wall0)
         }
@@ -212,10 +178,10 @@ pub fn train_from(
             if cfg.resume_every > 0 && (it + 1) % cfg.resume_every == 0 && !last {
                 let mut st = trainer.learner().to_store(cfg)?;
                 trainer.save_state(&mut st)?;
-                put_meta(&mut st, "resume.algo", serde_json::json!(cfg.algo));
-                put_meta(&mut st, "resume.iterations", serde_json::json!(it + 1));
+                st.put_json("resume.algo", serde_json::json!(cfg.algo));
+                st.put_json("resume.iterations", serde_json::json!(it + 1));
                 summary.wall_s = rec.wall_s;
-                put_meta(&mut st, "resume.summary", serde_json::to_value(&summary).map_err(|e| crate::Error::config("resume", e.to_string()))?);
+                st.put_json("resume.summary", serde_json::to_value(&summary).map_err(|e| crate::Error::config("resume", e.to_string()))?);
                 st.save(&rd.checkpoint("resume"))?;
             }
         }

@@ -25,6 +25,28 @@ impl TensorStore {
         self.tensors.insert(name.into(), (shape, values.to_vec()));
     }
 
+    /// Puts a JSON value into the metadata (resume points keep their
+    /// counters, random and env states there).
+    pub fn put_json(&mut self, key: &str, v: serde_json::Value) {
+        self.metadata.insert(key.to_string(), v.to_string());
+    }
+
+    /// Reads a JSON value of the metadata.
+    pub fn get_json<T: serde::de::DeserializeOwned>(&self, key: &str) -> Result<T> {
+        let text = self
+            .metadata
+            .get(key)
+            .ok_or_else(|| Error::config("resume", format!("the checkpoint lacks `{key}`")))?;
+        serde_json::from_str(text)
+            .map_err(|e| Error::config("resume", format!("checkpoint field `{key}`: {e}")))
+    }
+
+    /// A random generator saved with [`TensorStore::put_json`] of its state.
+    pub fn get_rng(&self, key: &str) -> Result<crate::rng::Rng> {
+        crate::rng::Rng::from_state(self.get_json(key)?)
+            .ok_or_else(|| Error::config("resume", format!("`{key}` is an all-zero random state")))
+    }
+
     /// The values of `name`, which must have exactly `shape`.
     pub fn get(&self, name: &str, shape: &[usize]) -> Result<&[f32]> {
         let (s, v) = self.tensors.get(name).ok_or_else(|| Error::Shape {

@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 use super::normalize::{NormalizedEnv, ObsNormalizer};
 use super::policy::{GaussianPolicy, PolicyConfig};
 use super::ppo::{Ppo, PpoConfig};
-use super::sanity::{train_on_task_reward, TaskRewardProgress};
+use super::sanity::TaskRewardProgress;
 use crate::env::{Env, EnvSpec, Expert};
 use crate::error::{Error, Result};
 use crate::nn::{MlpCache, TensorStore};
@@ -41,6 +41,9 @@ pub struct ExpertConfig {
     /// Normalise observations by running statistics (frozen and stored with
     /// the expert); needed where observation scales differ widely (Humanoid).
     pub normalize_obs: bool,
+    /// Write the resume point `mode-K.resume.safetensors` every this many
+    /// iterations (0: never); `imitate expert --resume` continues from it.
+    pub resume_every: usize,
 }
 
 impl ExpertConfig {
@@ -76,6 +79,7 @@ impl Default for ExpertConfig {
             eval_episodes: 20,
             reward_scale: 1.0,
             normalize_obs: false,
+            resume_every: 20,
         }
     }
 }
@@ -188,13 +192,52 @@ pub fn train_expert(
     force: bool,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
 ) -> Result<ExpertRecord> {
-    config.validate()?;
     let (weights, record) = expert_paths(dir, mode);
     for p in [&weights, &record] {
         if p.exists() && !force {
             return Err(Error::Exists(p.clone()));
         }
     }
+    train_expert_from(make_env, mode, config, seed, dir, on_iter, None)
+}
+
+/// Where the resume point of `mode`'s training lives: `DIR/mode-K.resume.safetensors`.
+pub fn resume_path(dir: &Path, mode: usize) -> PathBuf {
+    dir.join(format!("mode-{mode}.resume.safetensors"))
+}
+
+/// Continues the interrupted training of `mode`'s expert in `dir` from its
+/// resume point, with the settings and seed it was started with; it ends bit
+/// for bit as the uninterrupted training would have.
+pub fn resume_expert(
+    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
+    mode: usize,
+    dir: &Path,
+    on_iter: &mut dyn FnMut(&TaskRewardProgress),
+) -> Result<ExpertRecord> {
+    let p = resume_path(dir, mode);
+    if !p.exists() {
+        return Err(Error::config(
+            "resume",
+            format!("{} does not exist: no interrupted training of mode {mode} to continue", p.display()),
+        ));
+    }
+    let st = TensorStore::load(&p)?;
+    let config: ExpertConfig = st.get_json("expert.config")?;
+    let seed: u64 = st.get_json("expert.seed")?;
+    train_expert_from(make_env, mode, &config, seed, dir, on_iter, Some(&st))
+}
+
+fn train_expert_from(
+    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
+    mode: usize,
+    config: &ExpertConfig,
+    seed: u64,
+    dir: &Path,
+    on_iter: &mut dyn FnMut(&TaskRewardProgress),
+    from: Option<&TensorStore>,
+) -> Result<ExpertRecord> {
+    config.validate()?;
     if config.reward_scale.is_nan() || config.reward_scale <= 0.0 || config.eval_episodes == 0 {
         return Err(Error::config(
             "expert",
@@ -208,6 +251,19 @@ pub fn train_expert(
     let norm = config
         .normalize_obs
         .then(|| Arc::new(Mutex::new(ObsNormalizer::new(obs_dim, 10.0))));
+    let (mut recent, seconds0): (Vec<f32>, f64) = match from {
+        Some(st) => {
+            if let Some(n) = &norm {
+                let saved: ObsNormalizer = st.get_json("expert.obs_norm")?;
+                if saved.mean.len() != obs_dim {
+                    return Err(Error::config("resume", "the saved normaliser is for another observation width"));
+                }
+                *n.lock().expect("normaliser lock") = saved;
+            }
+            (st.get_json("expert.recent")?, st.get_json("expert.train_seconds")?)
+        }
+        None => (Vec::new(), 0.0),
+    };
     let learning_env = || -> Result<Box<dyn Env>> {
         let env = make_env()?;
         Ok(match &norm {
@@ -219,8 +275,20 @@ pub fn train_expert(
         .total_env_steps
         .div_ceil(config.ppo.batch_size())
         .max(1);
-    let mut recent = Vec::new();
-    let mut ppo = train_on_task_reward(
+    let recent_cell = std::cell::RefCell::new(std::mem::take(&mut recent));
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let point = resume_path(dir, mode);
+    let mut write = |mut st: TensorStore, _it: usize| -> Result<()> {
+        st.put_json("expert.config", serde_json::to_value(config).expect("config serialises"));
+        st.put_json("expert.seed", serde_json::json!(seed));
+        st.put_json("expert.recent", serde_json::json!(*recent_cell.borrow()));
+        st.put_json("expert.train_seconds", serde_json::json!(seconds0 + t.elapsed().as_secs_f64()));
+        if let Some(n) = &norm {
+            st.put_json("expert.obs_norm", serde_json::to_value(&*n.lock().expect("normaliser lock")).expect("serialises"));
+        }
+        st.save(&point)
+    };
+    let mut ppo = super::sanity::train_on_task_reward_from(
         &learning_env,
         mode,
         config.ppo.clone(),
@@ -228,11 +296,17 @@ pub fn train_expert(
         seed,
         config.reward_scale,
         &mut |p| {
-            recent.push(p.mean_eval_reward);
+            recent_cell.borrow_mut().push(p.mean_eval_reward);
             on_iter(p);
         },
+        Some(super::sanity::Resume {
+            every: config.resume_every,
+            from,
+            write: &mut write,
+        }),
     )?;
-    let train_seconds = t.elapsed().as_secs_f64();
+    let recent = recent_cell.into_inner();
+    let train_seconds = seconds0 + t.elapsed().as_secs_f64();
     let norm = norm.map(|n| n.lock().expect("normaliser lock").clone());
     let ev = evaluate_policy(
         eval_env.as_mut(),
@@ -258,6 +332,10 @@ pub fn train_expert(
         train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
     };
     save(dir, &ppo, &rec)?;
+    // Trained: the resume point would only mislead.
+    if point.exists() {
+        std::fs::remove_file(&point).map_err(|e| Error::io(&point, e))?;
+    }
     Ok(rec)
 }
 

@@ -112,6 +112,13 @@ impl Env for NormalizedEnv {
     fn goal_distance(&self) -> Option<f64> {
         self.inner.goal_distance()
     }
+    /// The inner env's state; the shared statistics are saved by their owner.
+    fn state(&self) -> Option<serde_json::Value> {
+        self.inner.state()
+    }
+    fn set_state(&mut self, s: &serde_json::Value) -> crate::Result<()> {
+        self.inner.set_state(s)
+    }
 }
 
 #[cfg(test)]

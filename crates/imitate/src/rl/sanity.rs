@@ -6,6 +6,7 @@ use super::ppo::{Ppo, PpoConfig, PpoStats};
 use super::rollout::{NoLatent, Rollout};
 use crate::env::{Env, VecEnv};
 use crate::error::Result;
+use crate::nn::TensorStore;
 use crate::rng::{child_seed, seeded};
 
 /// Progress of one iteration.
@@ -23,6 +24,18 @@ pub struct TaskRewardProgress {
 
 use serde::Serialize;
 
+/// Resume points of [`train_on_task_reward`].
+pub struct Resume<'a> {
+    /// Iterations between resume points (0: none).
+    pub every: usize,
+    /// A resume point to continue from.
+    pub from: Option<&'a TensorStore>,
+    /// Receives each resume point (weights, optimisers, random, env and
+    /// rollout states, `resume.iterations`) after iteration `it`, to add the
+    /// caller's own state and write it.
+    pub write: &'a mut dyn FnMut(TensorStore, usize) -> Result<()>,
+}
+
 /// Trains a policy with PPO on the evaluation reward of `mode` (times
 /// `reward_scale`), calling `on_iter` after every iteration; returns the learner.
 pub fn train_on_task_reward(
@@ -33,6 +46,22 @@ pub fn train_on_task_reward(
     seed: u64,
     reward_scale: f32,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
+) -> Result<Ppo> {
+    train_on_task_reward_from(make_env, mode, config, iterations, seed, reward_scale, on_iter, None)
+}
+
+/// [`train_on_task_reward`] with resume points, continuing from one if given:
+/// the continued run ends bit for bit as an uninterrupted one.
+#[allow(clippy::too_many_arguments)]
+pub fn train_on_task_reward_from(
+    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
+    mode: usize,
+    config: PpoConfig,
+    iterations: usize,
+    seed: u64,
+    reward_scale: f32,
+    on_iter: &mut dyn FnMut(&TaskRewardProgress),
+    mut resume: Option<Resume>,
 ) -> Result<Ppo> {
     let envs = (0..config.n_envs)
         .map(|_| make_env())
@@ -52,7 +81,16 @@ pub fn train_on_task_reward(
     let mut rng = seeded(seed);
     let mut ppo = Ppo::new(config.clone(), spec.obs_dim, spec.act_dim, &mut rng)?;
     let mut ro = Rollout::new(config.n_envs, config.n_steps, spec.obs_dim, spec.act_dim, 0);
-    for it in 0..iterations {
+    let mut first = 0;
+    if let Some(st) = resume.as_ref().and_then(|r| r.from) {
+        ppo.load_from(st)?;
+        ppo.load_optimizers(st)?;
+        rng = st.get_rng("state.rng")?;
+        venv.set_state(&st.get_json::<serde_json::Value>("state.envs")?)?;
+        ro.set_state(&st.get_json::<serde_json::Value>("state.rollout")?)?;
+        first = st.get_json("resume.iterations")?;
+    }
+    for it in first..iterations {
         ro.collect(&mut venv, &mut ppo.policy, &mut NoLatent, false, &mut rng);
         for (r, e) in ro.rewards.iter_mut().zip(&ro.eval_reward) {
             *r = e * reward_scale;
@@ -60,12 +98,26 @@ pub fn train_on_task_reward(
         ppo.prepare(&mut ro);
         let stats = ppo.update(&ro, &mut rng, None);
         let mean = ro.eval_reward.iter().sum::<f32>() / ro.len() as f32;
+        let finite = |what: &str, xs: &[f32]| crate::error::ensure_finite("PPO", it, what, xs);
+        finite("the task reward", &ro.rewards)?;
+        finite("the policy's weights", &ppo.policy.net.params)?;
+        finite("the value network's weights", &ppo.value.params)?;
         on_iter(&TaskRewardProgress {
             iteration: it,
             env_steps: (it + 1) * ro.len(),
             mean_eval_reward: mean,
             ppo: stats,
         });
+        if let Some(r) = resume.as_mut().filter(|r| r.every > 0 && (it + 1) % r.every == 0 && it + 1 < iterations) {
+            let mut st = TensorStore::default();
+            ppo.save_into(&mut st);
+            ppo.save_optimizers(&mut st);
+            st.put_json("state.rng", serde_json::json!(rng.state()));
+            st.put_json("state.envs", venv.state()?);
+            st.put_json("state.rollout", ro.state());
+            st.put_json("resume.iterations", serde_json::json!(it + 1));
+            (r.write)(st, it)?;
+        }
     }
     Ok(ppo)
 }
