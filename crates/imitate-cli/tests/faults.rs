@@ -117,6 +117,12 @@ fn the_method_a_setting_names_is_the_method_trained() {
     let header: Vec<&str> = rows[0].split(',').collect();
     let mse = header.iter().position(|h| *h == "bc/mse").unwrap();
     assert!(rows[1].split(',').nth(mse).unwrap().parse::<f64>().unwrap().is_finite());
+    // A BC run is drawn and reported like any other.
+    let (ok, log) = imitate(d, &["plot", "b"]);
+    assert!(ok, "{log}");
+    assert!(d.join("b/trajectories.png").is_file() && d.join("b/curves.png").is_file());
+    let (ok, log) = imitate(d, &["report", "b"]);
+    assert!(ok && log.contains("| bc |"), "{log}");
 }
 
 #[test]
