@@ -77,8 +77,10 @@ fn fingerprint() -> String {
     use imitate::nn::{Activation, Mlp, MlpCache, MlpConfig};
     let mut rng = imitate::rng::seeded(11);
     let mut parts = Vec::new();
-    let nets: [(&[usize], usize, usize); 6] = [
+    let nets: [(&[usize], usize, usize); 8] = [
         (&[12, 100], 100, 3000),
+        (&[8, 100], 100, 3000),
+        (&[13, 64, 64], 2, 960),
         (&[100], 1, 3000),
         (&[100], 4, 3000),
         (&[15, 64, 64], 2, 5000),
