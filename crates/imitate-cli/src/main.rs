@@ -43,6 +43,8 @@ pub enum Command {
     Expert(commands::expert::Args),
     /// Summarise run directories into one markdown table (mean ± std over seeds).
     Report(commands::report::Args),
+    /// Train every cell of a grid (envs × methods × variants × seeds) as a run directory; resumable.
+    Sweep(commands::sweep::Args),
     /// List environments and methods.
     List,
 }
@@ -58,6 +60,7 @@ fn main() {
         Command::Expert(a) => commands::expert::run(a, &ui),
         Command::Plot(a) => commands::plot::run(a, &ui),
         Command::Report(a) => commands::report::run(a, &ui),
+        Command::Sweep(a) => commands::sweep::run(a, &ui),
         Command::List => commands::list(),
     };
     if let Err(e) = result {

@@ -7,10 +7,11 @@
 //! behaviour modes), [`data`] (demonstrations), [`nn`] (networks), [`rl`]
 //! (latent codes, rollouts, PPO), [`algos`] (the methods, their shared loop and
 //! the run's config schema), [`metrics`] (the paper's evaluation) and
-//! [`experiment`] (run directories and strict settings trees).
+//! [`experiment`] (run directories and strict settings trees) and [`sweep`]
+//! (grids of runs).
 //!
-//! Layers import downwards only: `nn`, `env`, `data` < `rl` < `metrics` <
-//! `algos`; `experiment` holds what any layer may use to write files.
+//! Layers import downwards only: `files`, `experiment` < `nn`, `env`, `data`
+//! < `rl` < `metrics` < `algos` < `sweep`.
 
 pub mod algos;
 pub mod data;
@@ -23,5 +24,6 @@ pub mod nn;
 pub mod par;
 pub mod rl;
 pub mod rng;
+pub mod sweep;
 
 pub use error::{Error, Result};

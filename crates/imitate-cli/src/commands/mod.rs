@@ -5,6 +5,7 @@ pub mod eval;
 pub mod expert;
 pub mod plot;
 pub mod report;
+pub mod sweep;
 pub mod task_ppo;
 pub mod train;
 

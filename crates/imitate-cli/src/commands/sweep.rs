@@ -1,0 +1,233 @@
+//! `imitate sweep SPEC.toml`: every cell of a grid as a run directory, on local
+//! processes. Resumable: a finished cell is skipped, an interrupted one
+//! continues from its resume point (or starts over if it wrote none), a failed
+//! one is retried and then reported with its error, never dropped.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use imitate::sweep::{Cell, SweepSpec};
+use serde::Serialize;
+
+use crate::ui::Ui;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The sweep specification (see `imitate::sweep` for the format).
+    pub spec: PathBuf,
+    /// Sweep directory (default: experiments/results/NAME).
+    #[arg(long)]
+    pub dir: Option<PathBuf>,
+    /// Cells trained at once, each its own process (set `threads = 1` in the
+    /// spec's `[set]` when this is the number of cores).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Further attempts of a failed cell before it is reported as failed.
+    #[arg(long, default_value_t = 1)]
+    pub retries: usize,
+    /// Print the cells and what would be done with each, and stop.
+    #[arg(long)]
+    pub dry_run: bool,
+}
+
+/// One cell's state in `sweep.json`.
+#[derive(Clone, Debug, Serialize)]
+struct CellStatus {
+    status: &'static str,
+    attempts: usize,
+    seconds: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
+}
+
+/// The arguments of `imitate train` for a cell (fresh or resumed).
+fn train_args(c: &Cell) -> Vec<String> {
+    if c.can_resume() {
+        return vec!["train".into(), "--resume".into(), c.dir.display().to_string(), "-q".into()];
+    }
+    let mut a: Vec<String> = ["train", "--env", &c.env, "--algo", &c.algo, "--seed", &c.seed.to_string()]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    a.extend(["--demos".into(), c.demos.display().to_string()]);
+    a.extend(["--out".into(), c.dir.display().to_string(), "--force".into(), "-q".into(), "--no-progress".into()]);
+    if let Some(n) = c.env_steps {
+        a.extend(["--env-steps".into(), n.to_string()]);
+    }
+    for (k, v) in &c.env_params {
+        a.extend(["--env-param".into(), format!("{k}={v}")]);
+    }
+    for (k, v) in &c.set {
+        a.extend(["--set".into(), format!("{k}={v}")]);
+    }
+    a
+}
+
+/// The arguments of `imitate demos` for a cell's demonstration file.
+fn demo_args(c: &Cell) -> Vec<String> {
+    let mut a: Vec<String> = vec!["demos".into(), "--env".into(), c.env.clone()];
+    for (k, v) in &c.env_params {
+        a.extend(["--env-param".into(), format!("{k}={v}")]);
+    }
+    a.extend(c.demo_params.args());
+    a.extend(["--out".into(), c.demos.display().to_string(), "-q".into(), "--no-progress".into()]);
+    a
+}
+
+/// The last lines of a log, for a report.
+fn tail(log: &Path) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    lines[lines.len().saturating_sub(4)..].join(" | ")
+}
+
+/// Runs `args` of this binary with its output in `log`; returns the child.
+fn spawn(args: &[String], log: &Path) -> Result<Child> {
+    if let Some(d) = log.parent() {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
+    let f = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+    let exe = std::env::current_exe().context("locating the imitate binary")?;
+    Command::new(exe)
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .context("starting a cell")
+}
+
+fn write_status(dir: &Path, name: &str, status: &BTreeMap<String, CellStatus>) -> Result<()> {
+    let v = serde_json::json!({ "sweep": name, "cells": status });
+    imitate::files::write_atomic(&dir.join("sweep.json"), serde_json::to_string_pretty(&v)?.as_bytes())?;
+    Ok(())
+}
+
+pub fn run(a: Args, ui: &Ui) -> Result<()> {
+    let spec = SweepSpec::load(&a.spec)?;
+    anyhow::ensure!(a.jobs >= 1, "--jobs must be at least 1");
+    let dir = a
+        .dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("experiments/results").join(&spec.name));
+    let cells = spec.cells(&dir);
+    if a.dry_run {
+        for c in &cells {
+            let what = if c.is_done() { "done" } else if c.can_resume() { "resume" } else { "train" };
+            crate::ui::stdout(&format!("{what:<7}{}\n", c.id()))?;
+        }
+        return Ok(());
+    }
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    imitate::files::write_atomic(&dir.join("spec.toml"), toml::to_string_pretty(&spec)?.as_bytes())?;
+    let logs = dir.join("logs");
+    let log_of = |id: &str| logs.join(format!("{}.log", id.replace('/', "_")));
+    let mut status: BTreeMap<String, CellStatus> = BTreeMap::new();
+
+    // Demonstrations, once per file.
+    let mut bad_demos: BTreeMap<PathBuf, String> = BTreeMap::new();
+    let mut files: Vec<&Cell> = Vec::new();
+    for c in &cells {
+        if !c.is_done() && !c.demos.exists() && !files.iter().any(|f| f.demos == c.demos) {
+            files.push(c);
+        }
+    }
+    for c in files {
+        let log = logs.join(format!("demos-{}.log", c.demos.file_stem().unwrap_or_default().to_string_lossy()));
+        ui.info(format!("building {} ({})", c.demos.display(), c.env));
+        let ok = spawn(&demo_args(c), &log)?.wait()?.success();
+        if !ok {
+            bad_demos.insert(c.demos.clone(), tail(&log));
+        }
+    }
+
+    let total = cells.len();
+    let mut pending: Vec<(usize, usize)> = Vec::new(); // (cell, attempts so far)
+    for (i, c) in cells.iter().enumerate() {
+        let id = c.id();
+        if c.is_done() {
+            status.insert(id, CellStatus { status: "done", attempts: 0, seconds: 0.0, error: None });
+        } else if let Some(e) = bad_demos.get(&c.demos) {
+            status.insert(id, CellStatus { status: "failed", attempts: 0, seconds: 0.0, error: Some(format!("demonstrations: {e}")) });
+        } else {
+            pending.push((i, 0));
+        }
+    }
+    let skipped = status.values().filter(|s| s.status == "done").count();
+    ui.info(format!(
+        "sweep {}: {total} cells, {skipped} already done, {} to run, {} jobs -> {}",
+        spec.name,
+        pending.len(),
+        a.jobs,
+        dir.display()
+    ));
+    write_status(&dir, &spec.name, &status)?;
+    pending.reverse(); // pop() takes them in grid order
+    let mut running: Vec<(usize, usize, Child, Instant)> = Vec::new();
+    let (start, mut last_report) = (Instant::now(), Instant::now());
+    let mut durations: Vec<f64> = Vec::new();
+    while !pending.is_empty() || !running.is_empty() {
+        while running.len() < a.jobs {
+            let Some((i, attempts)) = pending.pop() else { break };
+            let c = &cells[i];
+            let child = spawn(&train_args(c), &log_of(&c.id()))?;
+            status.insert(c.id(), CellStatus { status: "running", attempts: attempts + 1, seconds: 0.0, error: None });
+            running.push((i, attempts + 1, child, Instant::now()));
+            write_status(&dir, &spec.name, &status)?;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        let mut k = 0;
+        while k < running.len() {
+            let Some(exit) = running[k].2.try_wait()? else {
+                k += 1;
+                continue;
+            };
+            let (i, attempts, _, t0) = running.swap_remove(k);
+            let c = &cells[i];
+            let secs = t0.elapsed().as_secs_f64();
+            if exit.success() && c.is_done() {
+                durations.push(secs);
+                status.insert(c.id(), CellStatus { status: "done", attempts, seconds: secs, error: None });
+            } else if attempts <= a.retries {
+                ui.info(format!("{} failed (attempt {attempts}): {}; retrying", c.id(), tail(&log_of(&c.id()))));
+                pending.push((i, attempts));
+            } else {
+                let e = tail(&log_of(&c.id()));
+                ui.info(format!("{} failed after {attempts} attempts: {e}", c.id()));
+                status.insert(c.id(), CellStatus { status: "failed", attempts, seconds: secs, error: Some(e) });
+            }
+            write_status(&dir, &spec.name, &status)?;
+        }
+        if last_report.elapsed() > Duration::from_secs(10) || (pending.is_empty() && running.is_empty()) {
+            last_report = Instant::now();
+            let count = |s: &str| status.values().filter(|c| c.status == s).count();
+            let left = pending.len() + running.len();
+            let eta = if durations.is_empty() {
+                "ETA unknown".to_string()
+            } else {
+                let mean = durations.iter().sum::<f64>() / durations.len() as f64;
+                format!("ETA {:.0}s", mean * left as f64 / a.jobs as f64)
+            };
+            ui.info(format!(
+                "[{:.0}s] {} done, {} running, {} failed, {} pending; {eta}",
+                start.elapsed().as_secs_f64(),
+                count("done"),
+                running.len(),
+                count("failed"),
+                pending.len()
+            ));
+        }
+    }
+    let failed: Vec<String> = status
+        .iter()
+        .filter(|(_, s)| s.status == "failed")
+        .map(|(id, s)| format!("{id}: {}", s.error.clone().unwrap_or_default()))
+        .collect();
+    if !failed.is_empty() {
+        anyhow::bail!("{} of {total} cells failed (details in {}):\n{}", failed.len(), dir.join("sweep.json").display(), failed.join("\n"));
+    }
+    ui.info(format!("sweep {}: all {total} cells done in {}", spec.name, dir.display()));
+    Ok(())
+}

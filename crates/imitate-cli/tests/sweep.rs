@@ -1,0 +1,108 @@
+//! `imitate sweep`: a tiny grid on two local jobs, run again (nothing to do),
+//! with an interrupted cell (resumed) and a failing variant (retried once,
+//! then reported; the other cells still finish).
+
+mod common;
+use common::imitate;
+
+use std::os::unix::process::CommandExt;
+
+const SPEC: &str = r#"
+name = "tiny"
+envs = ["trajectory2d"]
+methods = ["gail", "ess-infogail"]
+seeds = [0, 1]
+
+[budget]
+trajectory2d = 4800
+
+[set]
+"ppo.n_envs" = 16
+"ppo.n_steps" = 60
+"ppo.epochs" = 2
+"method.disc.updates" = 2
+"method.disc.batch" = 64
+"eval.steps_per_code" = 120
+"eval.repeats" = 1
+"classifier.epochs" = 1
+"resume_every" = 1
+"threads" = 1
+
+[demos.trajectory2d]
+per_mode = 600
+label_fraction = 0.05
+"#;
+
+fn status(d: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(d.join("sw/sweep.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    std::fs::write(d.join("s.toml"), SPEC).unwrap();
+    let (ok, log) = imitate(d, &["sweep", "s.toml", "--dir", "sw", "--jobs", "2"]);
+    assert!(ok, "{log}");
+    assert!(log.contains("4 cells, 0 already done, 4 to run"), "{log}");
+    let st = status(d);
+    for id in ["gail/s0", "gail/s1", "ess-infogail/s0", "ess-infogail/s1"] {
+        let cell = format!("trajectory2d/base/{id}");
+        assert_eq!(st["cells"][&cell]["status"], "done", "{cell}: {st}");
+        assert!(d.join("sw").join(&cell).join("summary.json").is_file());
+    }
+    // The demonstrations were built once, for all four cells.
+    assert_eq!(std::fs::read_dir(d.join("sw/demos")).unwrap().count(), 1);
+    // Nothing left to do.
+    let (ok, log) = imitate(d, &["sweep", "s.toml", "--dir", "sw"]);
+    assert!(ok && log.contains("4 already done, 0 to run"), "{log}");
+    // An interrupted sweep: killed (with its training child) once a cell has a
+    // resume point; run again, the cell continues from it and ends as an
+    // uninterrupted one.
+    let one = SPEC
+        .replace("methods = [\"gail\", \"ess-infogail\"]", "methods = [\"gail\"]")
+        .replace("seeds = [0, 1]", "seeds = [0]")
+        .replace("trajectory2d = 4800", "trajectory2d = 57600");
+    std::fs::write(d.join("one.toml"), one).unwrap();
+    let (ok, log) = imitate(d, &["sweep", "one.toml", "--dir", "full"]);
+    assert!(ok, "{log}");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_imitate"))
+        .args(["sweep", "one.toml", "--dir", "cut", "-q"])
+        .current_dir(d)
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let point = d.join("cut/trajectory2d/base/gail/s0/checkpoints/resume.safetensors");
+    let t0 = std::time::Instant::now();
+    while !point.exists() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(50));
+    let interrupted = child.try_wait().unwrap().is_none();
+    // SIGKILL the whole group: the sweep and the cell it is training.
+    std::process::Command::new("kill").args(["-9", "--", &format!("-{}", child.id())]).status().unwrap();
+    let _ = child.wait();
+    assert!(interrupted, "the sweep finished before it could be killed");
+    let (ok, log) = imitate(d, &["sweep", "one.toml", "--dir", "cut", "--dry-run"]);
+    assert!(ok && log.contains("resume trajectory2d/base/gail/s0"), "{log}");
+    let (ok, log) = imitate(d, &["sweep", "one.toml", "--dir", "cut"]);
+    assert!(ok, "{log}");
+    let metrics = |root: &str| -> Vec<String> {
+        let text = std::fs::read_to_string(d.join(root).join("trajectory2d/base/gail/s0/metrics.csv")).unwrap();
+        text.lines()
+            .map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 2).map(|(_, v)| v).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert_eq!(metrics("cut"), metrics("full"), "the resumed cell differs");
+    // A variant that cannot run: retried once, reported, the others finish.
+    let bad = format!("{SPEC}\n[[variant]]\nname = \"ok\"\n\n[[variant]]\nname = \"bad\"\nset = {{ \"ppo.gamma\" = 2.0 }}\n");
+    std::fs::write(d.join("b.toml"), bad).unwrap();
+    let (ok, log) = imitate(d, &["sweep", "b.toml", "--dir", "sw2", "--jobs", "2"]);
+    assert!(!ok, "{log}");
+    assert!(log.contains("4 of 8 cells failed") && log.contains("ppo.gamma"), "{log}");
+    let st: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("sw2/sweep.json")).unwrap()).unwrap();
+    assert_eq!(st["cells"]["trajectory2d/ok/gail/s0"]["status"], "done");
+    assert_eq!(st["cells"]["trajectory2d/bad/gail/s0"]["status"], "failed");
+    assert_eq!(st["cells"]["trajectory2d/bad/gail/s0"]["attempts"], 2);
+}
