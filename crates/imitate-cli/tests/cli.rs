@@ -86,7 +86,11 @@ fn demos_train_eval_round_trip() {
     let saved: Vec<Vec<f64>> = serde_json::from_value(eval["counts"].clone()).unwrap();
     assert_eq!(counts, saved);
     let nmi = imitate::metrics::nmi(&counts);
-    assert!((nmi - eval["nmi"].as_f64().unwrap()).abs() < 1e-12, "{nmi} vs {}", eval["nmi"]);
+    assert!(
+        (nmi - eval["nmi"].as_f64().unwrap()).abs() < 1e-12,
+        "{nmi} vs {}",
+        eval["nmi"]
+    );
 
     let (ok, log) = imitate(d, &["plot", "run"]);
     assert!(ok, "{log}");
@@ -101,7 +105,10 @@ fn demos_train_eval_round_trip() {
     let cfg = std::fs::read_to_string(d.join("run/config.toml")).unwrap();
     std::fs::write(d.join("run/config.toml"), format!("thread = 2\n{cfg}")).unwrap();
     let (ok, log) = imitate(d, &["eval", "run", "--force"]);
-    assert!(!ok && log.contains("thread") && log.contains("config.toml"), "{log}");
+    assert!(
+        !ok && log.contains("thread") && log.contains("config.toml"),
+        "{log}"
+    );
 }
 
 #[test]
@@ -119,9 +126,16 @@ fn bad_input_gives_clear_errors() {
     let (ok, log) = imitate(d, &["train", "--set", "ppo.nope=1", "--out", "r3"]);
     assert!(!ok && log.contains("unknown key `nope`"), "{log}");
     // The same strictness for a --config file, and nothing written on refusal.
-    std::fs::write(d.join("c.toml"), "algo = \"gail\"\n[method]\nrim_ramp_len = 5\n").unwrap();
+    std::fs::write(
+        d.join("c.toml"),
+        "algo = \"gail\"\n[method]\nrim_ramp_len = 5\n",
+    )
+    .unwrap();
     let (ok, log) = imitate(d, &["train", "--config", "c.toml", "--out", "r5"]);
-    assert!(!ok && log.contains("method.rim_ramp_len") && log.contains("c.toml"), "{log}");
+    assert!(
+        !ok && log.contains("method.rim_ramp_len") && log.contains("c.toml"),
+        "{log}"
+    );
     assert!(!d.join("r5").exists());
     // A demo file made for other env parameters is refused.
     let (ok, _) = imitate(

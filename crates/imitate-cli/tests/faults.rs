@@ -27,7 +27,12 @@ const TINY: &[&str] = &[
 ];
 
 /// The discriminator's share of the budget (adversarial methods only).
-const DISC: &[&str] = &["--set", "method.disc.batch=64", "--set", "method.disc.updates=2"];
+const DISC: &[&str] = &[
+    "--set",
+    "method.disc.batch=64",
+    "--set",
+    "method.disc.updates=2",
+];
 
 /// Runs the binary and returns (exit code, output).
 fn code(dir: &Path, args: &[&str]) -> (i32, String) {
@@ -47,7 +52,19 @@ fn code(dir: &Path, args: &[&str]) -> (i32, String) {
 }
 
 fn demos(d: &Path) {
-    let (ok, log) = imitate(d, &["demos", "--per-mode", "600", "--label-fraction", "0.05", "--out", "d.npz", "-q"]);
+    let (ok, log) = imitate(
+        d,
+        &[
+            "demos",
+            "--per-mode",
+            "600",
+            "--label-fraction",
+            "0.05",
+            "--out",
+            "d.npz",
+            "-q",
+        ],
+    );
     assert!(ok, "{log}");
 }
 
@@ -85,7 +102,18 @@ fn out_of_range_settings_are_refused_before_the_run_directory_exists() {
         assert!(!d.join(&out).exists(), "{set}: left {out} behind");
     }
     // Experts get the same checks.
-    let (c, log) = code(d, &["expert", "--mode", "0", "--set", "ppo.n_envs=0", "--out", "ex"]);
+    let (c, log) = code(
+        d,
+        &[
+            "expert",
+            "--mode",
+            "0",
+            "--set",
+            "ppo.n_envs=0",
+            "--out",
+            "ex",
+        ],
+    );
     assert!(c == 1 && log.contains("ppo.n_envs"), "exit {c}: {log}");
     // `eval --repeats 0` on a real run.
     let mut args = vec!["train", "--demos", "d.npz", "--out", "ok"];
@@ -102,13 +130,35 @@ fn the_method_a_setting_names_is_the_method_trained() {
     let d = t.path();
     demos(d);
     std::fs::write(d.join("c.toml"), "algo = \"gail\"\n").unwrap();
-    let mut args = vec!["train", "--demos", "d.npz", "--config", "c.toml", "--out", "g", "--no-eval"];
+    let mut args = vec![
+        "train",
+        "--demos",
+        "d.npz",
+        "--config",
+        "c.toml",
+        "--out",
+        "g",
+        "--no-eval",
+    ];
     args.extend_from_slice(TINY);
     args.extend_from_slice(DISC);
     assert!(imitate(d, &args).0);
     let cfg = std::fs::read_to_string(d.join("g/config.toml")).unwrap();
-    assert!(cfg.contains("algo = \"gail\"") && !cfg.contains("rim"), "{cfg}");
-    let mut args = vec!["train", "--demos", "d.npz", "--set", "algo=bc", "--set", "method.epochs=2", "--out", "b"];
+    assert!(
+        cfg.contains("algo = \"gail\"") && !cfg.contains("rim"),
+        "{cfg}"
+    );
+    let mut args = vec![
+        "train",
+        "--demos",
+        "d.npz",
+        "--set",
+        "algo=bc",
+        "--set",
+        "method.epochs=2",
+        "--out",
+        "b",
+    ];
     args.extend_from_slice(TINY);
     assert!(imitate(d, &args).0);
     let m = std::fs::read_to_string(d.join("b/metrics.csv")).unwrap();
@@ -116,7 +166,13 @@ fn the_method_a_setting_names_is_the_method_trained() {
     assert_eq!(rows.len(), 3, "two BC epochs: {m}");
     let header: Vec<&str> = rows[0].split(',').collect();
     let mse = header.iter().position(|h| *h == "bc/mse").unwrap();
-    assert!(rows[1].split(',').nth(mse).unwrap().parse::<f64>().unwrap().is_finite());
+    assert!(rows[1]
+        .split(',')
+        .nth(mse)
+        .unwrap()
+        .parse::<f64>()
+        .unwrap()
+        .is_finite());
     // A BC run is drawn and reported like any other.
     let (ok, log) = imitate(d, &["plot", "b"]);
     assert!(ok, "{log}");
@@ -141,10 +197,22 @@ fn force_replaces_only_what_a_run_wrote_and_reports_never_overwrite() {
     args.push("--force");
     args.push("--no-eval");
     assert!(imitate(d, &args).0);
-    for gone in ["eval.json", "eval_rollouts.npz", "trajectories.png", "curves.png", "checkpoints/classifier.safetensors"] {
-        assert!(!d.join("r").join(gone).exists(), "{gone} of the old run survived --force");
+    for gone in [
+        "eval.json",
+        "eval_rollouts.npz",
+        "trajectories.png",
+        "curves.png",
+        "checkpoints/classifier.safetensors",
+    ] {
+        assert!(
+            !d.join("r").join(gone).exists(),
+            "{gone} of the old run survived --force"
+        );
     }
-    assert_eq!(std::fs::read(d.join("r/checkpoints/mine.safetensors")).unwrap(), b"user data");
+    assert_eq!(
+        std::fs::read(d.join("r/checkpoints/mine.safetensors")).unwrap(),
+        b"user data"
+    );
     assert_eq!(std::fs::read(d.join("r/notes.md")).unwrap(), b"user notes");
     // A --no-eval run is readable by report, and one unreadable run does not stop the table.
     std::fs::create_dir_all(d.join("broken")).unwrap();
@@ -152,7 +220,10 @@ fn force_replaces_only_what_a_run_wrote_and_reports_never_overwrite() {
     let (ok, log) = imitate(d, &["report", "r", "broken", "--out", "t.md"]);
     assert!(ok, "{log}");
     let table = std::fs::read_to_string(d.join("t.md")).unwrap();
-    assert!(table.contains("| trajectory2d | ess-infogail | 1 |") && table.contains("broken"), "{table}");
+    assert!(
+        table.contains("| trajectory2d | ess-infogail | 1 |") && table.contains("broken"),
+        "{table}"
+    );
     let (c, log) = code(d, &["report", "r", "--out", "t.md"]);
     assert!(c == 1 && log.contains("--force"), "{log}");
     assert!(imitate(d, &["report", "r", "--out", "t.md", "--force"]).0);
@@ -169,13 +240,24 @@ fn data_the_methods_cannot_use_is_refused_naming_the_file() {
     set.source = None;
     set.save(&d.join("nolabels.npz"), false).unwrap();
     for algo in ["bc", "ess-infogail"] {
-        let mut args = vec!["train", "--algo", algo, "--demos", "nolabels.npz", "--out", "x"];
+        let mut args = vec![
+            "train",
+            "--algo",
+            algo,
+            "--demos",
+            "nolabels.npz",
+            "--out",
+            "x",
+        ];
         args.extend_from_slice(TINY);
         if algo != "bc" {
             args.extend_from_slice(DISC);
         }
         let (c, log) = code(d, &args);
-        assert!(c == 1 && log.contains("nolabels.npz") && log.contains("label"), "{algo}: {log}");
+        assert!(
+            c == 1 && log.contains("nolabels.npz") && log.contains("label"),
+            "{algo}: {log}"
+        );
         assert!(!d.join("x").exists());
     }
     // A split code outside 0..=2 is refused, not read as another split.
@@ -191,7 +273,10 @@ fn data_the_methods_cannot_use_is_refused_naming_the_file() {
     args.extend_from_slice(TINY);
     args.extend_from_slice(DISC);
     let (c, log) = code(d, &args);
-    assert!(c == 1 && log.contains("split") && log.contains("-1"), "{log}");
+    assert!(
+        c == 1 && log.contains("split") && log.contains("-1"),
+        "{log}"
+    );
     // A checkpoint with NaN weights is refused, not evaluated to NMI 0.
     let mut args = vec!["train", "--demos", "d.npz", "--out", "n"];
     args.extend_from_slice(TINY);
@@ -210,7 +295,10 @@ fn data_the_methods_cannot_use_is_refused_naming_the_file() {
     st.metadata = good.metadata.clone();
     st.save(&p).unwrap();
     let (c, log) = code(d, &["eval", "n", "--force"]);
-    assert!(c == 1 && log.contains("non-finite") && log.contains("policy.0.weight"), "{log}");
+    assert!(
+        c == 1 && log.contains("non-finite") && log.contains("policy.0.weight"),
+        "{log}"
+    );
 }
 
 #[test]
@@ -223,5 +311,10 @@ fn a_closed_stdout_is_not_a_panic() {
         .unwrap();
     drop(child.stdout.take());
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{:?}: {}", out.status, String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{:?}: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

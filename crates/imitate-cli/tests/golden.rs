@@ -41,7 +41,12 @@ const TINY: &[&str] = &[
 ];
 
 /// The discriminator's share of the tiny budget (adversarial methods only).
-const DISC: &[&str] = &["--set", "method.disc.updates=3", "--set", "method.disc.batch=64"];
+const DISC: &[&str] = &[
+    "--set",
+    "method.disc.updates=3",
+    "--set",
+    "method.disc.batch=64",
+];
 
 /// The RIM ramp of the Ess-InfoGAIL family starts at iteration 20 by default;
 /// a 3-iteration run must reach it.
@@ -90,8 +95,12 @@ fn fingerprint() -> String {
     for (sizes, out, rows) in nets {
         let (inp, hidden) = (sizes[0], &sizes[1..]);
         let net = Mlp::new(MlpConfig::new(inp, hidden, out, Activation::Tanh), &mut rng).unwrap();
-        let x: Vec<f32> = (0..rows * inp).map(|_| imitate::rng::normal(&mut rng)).collect();
-        let dy: Vec<f32> = (0..rows * out).map(|_| imitate::rng::normal(&mut rng)).collect();
+        let x: Vec<f32> = (0..rows * inp)
+            .map(|_| imitate::rng::normal(&mut rng))
+            .collect();
+        let dy: Vec<f32> = (0..rows * out)
+            .map(|_| imitate::rng::normal(&mut rng))
+            .collect();
         let mut cache = MlpCache::default();
         parts.push(hash_f32(net.forward(&x, rows, &mut cache)));
         let mut g = net.zero_grads();
@@ -101,7 +110,10 @@ fn fingerprint() -> String {
         parts.push(hash_f32(&dx));
     }
     let x: Vec<f32> = (0..4096).map(|_| imitate::rng::normal(&mut rng)).collect();
-    let t: Vec<f32> = x.iter().map(|v| v.tanh() + v.exp() + (v.abs() + 1.0).ln() + v.cos()).collect();
+    let t: Vec<f32> = x
+        .iter()
+        .map(|v| v.tanh() + v.exp() + (v.abs() + 1.0).ln() + v.cos())
+        .collect();
     parts.push(hash_f32(&t));
     format!("{:016x}", fnv(parts.iter().flat_map(|p| p.to_le_bytes())))
 }
@@ -111,13 +123,23 @@ fn record(run: &Path) -> String {
     let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<usize> = (0..header.len()).filter(|&i| header[i] != "wall_s").collect();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| header[i] != "wall_s")
+        .collect();
     let pick = |l: &str| -> String {
         let v: Vec<&str> = l.split(',').collect();
         keep.iter().map(|&i| v[i]).collect::<Vec<_>>().join(",")
     };
     let mut out = String::new();
-    writeln!(out, "{}", keep.iter().map(|&i| header[i]).collect::<Vec<_>>().join(",")).unwrap();
+    writeln!(
+        out,
+        "{}",
+        keep.iter()
+            .map(|&i| header[i])
+            .collect::<Vec<_>>()
+            .join(",")
+    )
+    .unwrap();
     for l in lines.filter(|l| !l.trim().is_empty()) {
         writeln!(out, "{}", pick(l)).unwrap();
     }
@@ -132,7 +154,10 @@ fn record(run: &Path) -> String {
 /// absolute floor of the same size); tensor hashes are not compared.
 fn close(want: &str, got: &str, tol: f64) -> Result<(), String> {
     let num_lines = |s: &str| -> Vec<String> {
-        s.lines().filter(|l| !l.starts_with("tensor ")).map(str::to_string).collect()
+        s.lines()
+            .filter(|l| !l.starts_with("tensor "))
+            .map(str::to_string)
+            .collect()
     };
     let (w, g) = (num_lines(want), num_lines(got));
     if w.len() != g.len() || w.first() != g.first() {
@@ -144,7 +169,10 @@ fn close(want: &str, got: &str, tol: f64) -> Result<(), String> {
             let (a, b): (f64, f64) = (a.parse().unwrap(), b.parse().unwrap());
             let ok = (a.is_nan() && b.is_nan()) || (a - b).abs() <= tol * (1.0 + a.abs());
             if !ok {
-                return Err(format!("row {r} column {}: recorded {a}, now {b}", header[c]));
+                return Err(format!(
+                    "row {r} column {}: recorded {a}, now {b}",
+                    header[c]
+                ));
             }
         }
     }
@@ -213,7 +241,16 @@ fn every_method_reproduces_its_recorded_run() {
     let d = t.path();
     let (ok, log) = imitate(
         d,
-        &["demos", "--per-mode", "600", "--label-fraction", "0.05", "--out", "d.npz", "-q"],
+        &[
+            "demos",
+            "--per-mode",
+            "600",
+            "--label-fraction",
+            "0.05",
+            "--out",
+            "d.npz",
+            "-q",
+        ],
     );
     assert!(ok, "{log}");
     if cfg!(feature = "mujoco") {
@@ -272,7 +309,9 @@ fn every_method_reproduces_its_recorded_run() {
             if want == got {
                 Ok(())
             } else {
-                Err(format!("not bit-identical:\n--- recorded\n{want}--- now\n{got}"))
+                Err(format!(
+                    "not bit-identical:\n--- recorded\n{want}--- now\n{got}"
+                ))
             }
         } else {
             close(&want, &got, 1e-3)

@@ -111,7 +111,9 @@ fn kill_and_resume(demos: &[&str], extra: &[&str]) {
     let (mut interrupted, mut resumed) = (0, 0);
     let mut started = false;
     for _ in 0..5 {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         let frac = 0.1 + 0.35 * ((x >> 33) as f64 / (1u64 << 31) as f64);
         let after = whole.mul_f64(frac);
         let can_resume = started && d.join("cut/checkpoints/resume.safetensors").exists();
@@ -134,15 +136,23 @@ fn kill_and_resume(demos: &[&str], extra: &[&str]) {
         let (ok, log) = imitate(d, args);
         assert!(ok, "{log}");
     }
-    eprintln!("{interrupted} kills of a running process, {resumed} resumes; uninterrupted run {whole:?}");
-    assert!(interrupted >= 2, "only {interrupted} kills hit a running process");
+    eprintln!(
+        "{interrupted} kills of a running process, {resumed} resumes; uninterrupted run {whole:?}"
+    );
+    assert!(
+        interrupted >= 2,
+        "only {interrupted} kills hit a running process"
+    );
     assert!(resumed >= 2, "only {resumed} resumes");
     let got = outcome(&d.join("cut"));
     assert_eq!(got.0.len(), want.0.len(), "metrics rows");
     for (i, (a, b)) in got.0.iter().zip(&want.0).enumerate() {
         assert_eq!(a, b, "metrics row {i} differs after {interrupted} kills");
     }
-    assert_eq!(got.1, want.1, "final tensors differ after {interrupted} kills");
+    assert_eq!(
+        got.1, want.1,
+        "final tensors differ after {interrupted} kills"
+    );
     // A finished run has nothing to resume; the resume point is gone.
     assert!(!d.join("cut/checkpoints/resume.safetensors").exists());
     let (ok, log) = imitate(d, &resume);
@@ -164,8 +174,26 @@ fn a_killed_mujoco_run_resumes_to_the_same_end() {
     }
     let experts = concat!(env!("CARGO_MANIFEST_DIR"), "/../../experts/walker2d");
     kill_and_resume(
-        &["--env", "walker2d", "--per-mode", "1000", "--label-fraction", "0.1", "--experts", experts],
-        &["--env", "walker2d", "--set", "total_env_steps=15360", "--set", "ppo.n_envs=8", "--set", "ppo.n_steps=64"],
+        &[
+            "--env",
+            "walker2d",
+            "--per-mode",
+            "1000",
+            "--label-fraction",
+            "0.1",
+            "--experts",
+            experts,
+        ],
+        &[
+            "--env",
+            "walker2d",
+            "--set",
+            "total_env_steps=15360",
+            "--set",
+            "ppo.n_envs=8",
+            "--set",
+            "ppo.n_steps=64",
+        ],
     );
 }
 
@@ -177,8 +205,23 @@ fn a_killed_expert_training_resumes_to_the_same_expert() {
     let d = t.path();
     let args = |out: &'static str| -> Vec<&'static str> {
         vec![
-            "expert", "--mode", "1", "--env-steps", "61440", "--out", out, "-q", "--set", "ppo.n_envs=8",
-            "--set", "ppo.n_steps=64", "--set", "ppo.minibatches=4", "--set", "resume_every=1", "--set",
+            "expert",
+            "--mode",
+            "1",
+            "--env-steps",
+            "61440",
+            "--out",
+            out,
+            "-q",
+            "--set",
+            "ppo.n_envs=8",
+            "--set",
+            "ppo.n_steps=64",
+            "--set",
+            "ppo.minibatches=4",
+            "--set",
+            "resume_every=1",
+            "--set",
             "normalize_obs=true",
         ]
     };
@@ -194,7 +237,10 @@ fn a_killed_expert_training_resumes_to_the_same_expert() {
         }
         kills += kill_after(d, &a, whole.mul_f64(*frac)) as usize;
     }
-    let (ok, log) = imitate(d, &["expert", "--mode", "1", "--out", "cut", "--resume", "-q"]);
+    let (ok, log) = imitate(
+        d,
+        &["expert", "--mode", "1", "--out", "cut", "--resume", "-q"],
+    );
     assert!(ok, "{log}");
     eprintln!("expert: {kills} kills; uninterrupted {whole:?}");
     assert!(kills >= 2, "only {kills} kills hit a running process");

@@ -60,7 +60,10 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     // resume point; run again, the cell continues from it and ends as an
     // uninterrupted one.
     let one = SPEC
-        .replace("methods = [\"gail\", \"ess-infogail\"]", "methods = [\"gail\"]")
+        .replace(
+            "methods = [\"gail\", \"ess-infogail\"]",
+            "methods = [\"gail\"]",
+        )
         .replace("seeds = [0, 1]", "seeds = [0]")
         .replace("trajectory2d = 4800", "trajectory2d = 57600");
     std::fs::write(d.join("one.toml"), one).unwrap();
@@ -80,17 +83,32 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     std::thread::sleep(std::time::Duration::from_millis(50));
     let interrupted = child.try_wait().unwrap().is_none();
     // SIGKILL the whole group: the sweep and the cell it is training.
-    std::process::Command::new("kill").args(["-9", "--", &format!("-{}", child.id())]).status().unwrap();
+    std::process::Command::new("kill")
+        .args(["-9", "--", &format!("-{}", child.id())])
+        .status()
+        .unwrap();
     let _ = child.wait();
     assert!(interrupted, "the sweep finished before it could be killed");
     let (ok, log) = imitate(d, &["sweep", "one.toml", "--dir", "cut", "--dry-run"]);
-    assert!(ok && log.contains("resume trajectory2d/base/gail/s0"), "{log}");
+    assert!(
+        ok && log.contains("resume trajectory2d/base/gail/s0"),
+        "{log}"
+    );
     let (ok, log) = imitate(d, &["sweep", "one.toml", "--dir", "cut"]);
     assert!(ok, "{log}");
     let metrics = |root: &str| -> Vec<String> {
-        let text = std::fs::read_to_string(d.join(root).join("trajectory2d/base/gail/s0/metrics.csv")).unwrap();
+        let text =
+            std::fs::read_to_string(d.join(root).join("trajectory2d/base/gail/s0/metrics.csv"))
+                .unwrap();
         text.lines()
-            .map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 2).map(|(_, v)| v).collect::<Vec<_>>().join(","))
+            .map(|l| {
+                l.split(',')
+                    .enumerate()
+                    .filter(|(i, _)| *i != 2)
+                    .map(|(_, v)| v)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
             .collect()
     };
     assert_eq!(metrics("cut"), metrics("full"), "the resumed cell differs");
@@ -99,10 +117,29 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     std::fs::write(d.join("b.toml"), bad).unwrap();
     let (ok, log) = imitate(d, &["sweep", "b.toml", "--dir", "sw2", "--jobs", "2"]);
     assert!(!ok, "{log}");
-    assert!(log.contains("4 of 8 cells failed") && log.contains("ppo.gamma"), "{log}");
+    assert!(
+        log.contains("4 of 8 cells failed") && log.contains("ppo.gamma"),
+        "{log}"
+    );
     let st: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("sw2/sweep.json")).unwrap()).unwrap();
     assert_eq!(st["cells"]["trajectory2d/ok/gail/s0"]["status"], "done");
     assert_eq!(st["cells"]["trajectory2d/bad/gail/s0"]["status"], "failed");
     assert_eq!(st["cells"]["trajectory2d/bad/gail/s0"]["attempts"], 2);
+}
+
+#[test]
+fn every_committed_spec_parses_and_expands() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments");
+    let mut n = 0;
+    for e in std::fs::read_dir(&root).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let spec = imitate::sweep::SweepSpec::load(&p)
+                .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert!(!spec.cells(std::path::Path::new("x")).is_empty());
+            n += 1;
+        }
+    }
+    assert!(n >= 1);
 }

@@ -126,7 +126,9 @@ impl Sim {
         // SAFETY: a plain field write on the data this Sim owns.
         unsafe { self.data.ffi_mut().time = s.time };
         self.data.forward();
-        self.data.qacc_warmstart_mut().copy_from_slice(&s.qacc_warmstart);
+        self.data
+            .qacc_warmstart_mut()
+            .copy_from_slice(&s.qacc_warmstart);
         Ok(())
     }
 

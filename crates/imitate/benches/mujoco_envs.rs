@@ -5,10 +5,10 @@
 //! steps per env, so steps/s = 1000 · envs / time.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use imitate::env::VecEnv;
-use imitate::rng::seeded;
 use imitate::env::make as make_boxed;
 use imitate::env::mujoco::MUJOCO_ENVS;
+use imitate::env::VecEnv;
+use imitate::rng::seeded;
 use rand::Rng;
 
 fn bench(c: &mut Criterion) {

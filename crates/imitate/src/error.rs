@@ -140,14 +140,20 @@ pub fn within(field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
     if v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(Error::config(field, format!("{v}: must lie in [{lo}, {hi}]")))
+        Err(Error::config(
+            field,
+            format!("{v}: must lie in [{lo}, {hi}]"),
+        ))
     }
 }
 
 /// Refuses hidden widths of 0.
 pub fn widths(field: &str, w: &[usize]) -> Result<()> {
     match w.iter().position(|&x| x == 0) {
-        Some(i) => Err(Error::config(field, format!("{w:?}: width {i} is 0; widths must be ≥ 1"))),
+        Some(i) => Err(Error::config(
+            field,
+            format!("{w:?}: width {i} is 0; widths must be ≥ 1"),
+        )),
         None => Ok(()),
     }
 }

@@ -59,6 +59,9 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         // An unwritable place is an error naming the destination.
         let bad = dir.path().join("no/such/dir/b.txt");
-        assert!(write_atomic(&bad, b"x").unwrap_err().to_string().contains("b.txt"));
+        assert!(write_atomic(&bad, b"x")
+            .unwrap_err()
+            .to_string()
+            .contains("b.txt"));
     }
 }

@@ -75,8 +75,14 @@ impl DemoParams {
         };
         put("--per-mode", self.per_mode.map(|v| v.to_string()));
         put("--imbalance", self.imbalance.map(|v| v.to_string()));
-        put("--label-fraction", self.label_fraction.map(|v| v.to_string()));
-        put("--experts", self.experts.as_ref().map(|p| p.display().to_string()));
+        put(
+            "--label-fraction",
+            self.label_fraction.map(|v| v.to_string()),
+        );
+        put(
+            "--experts",
+            self.experts.as_ref().map(|p| p.display().to_string()),
+        );
         put("--seed", self.seed.map(|v| v.to_string()));
         a
     }
@@ -160,7 +166,13 @@ impl Cell {
 
 fn key_name(s: &str) -> String {
     s.chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect()
 }
 
@@ -168,17 +180,26 @@ impl SweepSpec {
     /// Reads and checks a spec file.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let spec: SweepSpec = toml::from_str(&text).map_err(|e| Error::format(path, e.message()))?;
-        spec.validate().map_err(|e| Error::format(path, e.to_string()))?;
+        let spec: SweepSpec =
+            toml::from_str(&text).map_err(|e| Error::format(path, e.message()))?;
+        spec.validate()
+            .map_err(|e| Error::format(path, e.to_string()))?;
         Ok(spec)
     }
 
     /// Names and counts that must be there; methods and envs that exist.
     pub fn validate(&self) -> Result<()> {
         if self.name.is_empty() || key_name(&self.name) != self.name {
-            return Err(Error::config("name", "a non-empty name of letters, digits, `-`, `_`, `.`"));
+            return Err(Error::config(
+                "name",
+                "a non-empty name of letters, digits, `-`, `_`, `.`",
+            ));
         }
-        for (what, n) in [("envs", self.envs.len()), ("methods", self.methods.len()), ("seeds", self.seeds.len())] {
+        for (what, n) in [
+            ("envs", self.envs.len()),
+            ("methods", self.methods.len()),
+            ("seeds", self.seeds.len()),
+        ] {
             if n == 0 {
                 return Err(Error::config(what, "needs at least one entry"));
             }
@@ -187,15 +208,28 @@ impl SweepSpec {
             crate::algos::entry(m)?;
         }
         let known = crate::env::names();
-        for e in self.envs.iter().chain(self.budget.keys()).chain(self.demos.keys()) {
+        for e in self
+            .envs
+            .iter()
+            .chain(self.budget.keys())
+            .chain(self.demos.keys())
+        {
             if !known.contains(&e.as_str()) {
-                return Err(Error::UnknownEnv { name: e.clone(), known: known.join(", ") });
+                return Err(Error::UnknownEnv {
+                    name: e.clone(),
+                    known: known.join(", "),
+                });
             }
         }
         let mut names: Vec<&str> = self.variant.iter().map(|v| v.name.as_str()).collect();
         names.sort_unstable();
-        if names.windows(2).any(|w| w[0] == w[1]) || names.iter().any(|n| n.is_empty() || key_name(n) != *n) {
-            return Err(Error::config("variant.name", "variants need distinct names of letters, digits, `-`, `_`, `.`"));
+        if names.windows(2).any(|w| w[0] == w[1])
+            || names.iter().any(|n| n.is_empty() || key_name(n) != *n)
+        {
+            return Err(Error::config(
+                "variant.name",
+                "variants need distinct names of letters, digits, `-`, `_`, `.`",
+            ));
         }
         Ok(())
     }
@@ -206,16 +240,31 @@ impl SweepSpec {
             name: "base".into(),
             ..Default::default()
         }];
-        let variants: &[Variant] = if self.variant.is_empty() { &base } else { &self.variant };
+        let variants: &[Variant] = if self.variant.is_empty() {
+            &base
+        } else {
+            &self.variant
+        };
         let mut out = Vec::new();
         for env in &self.envs {
             for v in variants {
-                let demo_params = self.demos.get(env).cloned().unwrap_or_default().overlay(&v.demos);
+                let demo_params = self
+                    .demos
+                    .get(env)
+                    .cloned()
+                    .unwrap_or_default()
+                    .overlay(&v.demos);
                 // One demo file per (env, env parameters, demo parameters).
                 let tag = serde_json::to_string(&(&demo_params, &v.env_params)).unwrap_or_default();
-                let hash = tag.bytes().fold(0xcbf29ce484222325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100000001b3));
+                let hash = tag.bytes().fold(0xcbf29ce484222325u64, |h, b| {
+                    (h ^ b as u64).wrapping_mul(0x100000001b3)
+                });
                 let demos = dir.join("demos").join(format!("{env}-{hash:016x}.npz"));
-                let mut set: Vec<(String, Value)> = self.set.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+                let mut set: Vec<(String, Value)> = self
+                    .set
+                    .iter()
+                    .map(|(k, v)| (k.clone(), v.clone()))
+                    .collect();
                 set.extend(v.set.iter().map(|(k, v)| (k.clone(), v.clone())));
                 for algo in &self.methods {
                     for &seed in &self.seeds {
@@ -224,7 +273,11 @@ impl SweepSpec {
                             variant: v.name.clone(),
                             algo: algo.clone(),
                             seed,
-                            dir: dir.join(env).join(&v.name).join(algo).join(format!("s{seed}")),
+                            dir: dir
+                                .join(env)
+                                .join(&v.name)
+                                .join(algo)
+                                .join(format!("s{seed}")),
                             demos: demos.clone(),
                             demo_params: demo_params.clone(),
                             env_params: v.env_params.clone(),
@@ -287,7 +340,10 @@ mod tests {
         let ok = "name = \"t\"\nenvs = [\"trajectory2d\"]\nseeds = [0]\n";
         assert!(bad(&format!("{ok}methods = [\"gial\"]")).contains("gial"));
         assert!(bad(&format!("{ok}methods = []")).contains("methods"));
-        assert!(bad("name = \"t\"\nenvs = [\"nope\"]\nseeds = [0]\nmethods = [\"gail\"]").contains("nope"));
+        assert!(
+            bad("name = \"t\"\nenvs = [\"nope\"]\nseeds = [0]\nmethods = [\"gail\"]")
+                .contains("nope")
+        );
         assert!(toml::from_str::<SweepSpec>("nmae = 1").is_err());
     }
 }

@@ -66,18 +66,30 @@ fn fuzz(name: &str, good: &[u8], budget: Duration, read: fn(&Path) -> bool) -> u
         });
         match rx.recv_timeout(Duration::from_secs(5)) {
             Ok(true) => {}
-            Ok(false) => panic!("{name}: the reader panicked on case {cases} (kept at {})", keep(&p)),
-            Err(_) => panic!("{name}: the reader hung on case {cases} (kept at {})", keep(&p)),
+            Ok(false) => panic!(
+                "{name}: the reader panicked on case {cases} (kept at {})",
+                keep(&p)
+            ),
+            Err(_) => panic!(
+                "{name}: the reader hung on case {cases} (kept at {})",
+                keep(&p)
+            ),
         }
         cases += 1;
     }
-    eprintln!("{name}: {cases} corrupted files in {:.2}s, no panic or hang", t.elapsed().as_secs_f64());
+    eprintln!(
+        "{name}: {cases} corrupted files in {:.2}s, no panic or hang",
+        t.elapsed().as_secs_f64()
+    );
     cases
 }
 
 /// Copies a failing case out of the temporary directory.
 fn keep(p: &Path) -> String {
-    let dst = std::env::temp_dir().join(format!("imitate-fuzz-{}", p.file_name().unwrap().to_string_lossy()));
+    let dst = std::env::temp_dir().join(format!(
+        "imitate-fuzz-{}",
+        p.file_name().unwrap().to_string_lossy()
+    ));
     let _ = std::fs::copy(p, &dst);
     dst.display().to_string()
 }
@@ -86,9 +98,14 @@ fn keep(p: &Path) -> String {
 fn corrupted_files_are_errors_never_panics_or_hangs() {
     let dir = tempfile::tempdir().unwrap();
     // A real demonstration file.
-    let mut env = imitate::env::make("trajectory2d", Some(&serde_json::json!({"num_modes": 2}))).unwrap();
+    let mut env =
+        imitate::env::make("trajectory2d", Some(&serde_json::json!({"num_modes": 2}))).unwrap();
     let mut ex = imitate::env::make_expert(env.spec()).unwrap();
-    let cfg = DemoConfig { per_mode: 200, label_fraction: 0.05, ..Default::default() };
+    let cfg = DemoConfig {
+        per_mode: 200,
+        label_fraction: 0.05,
+        ..Default::default()
+    };
     let set = build_demo_set(env.as_mut(), ex.as_mut(), &cfg, &mut |_, _| {}).unwrap();
     let npz = dir.path().join("d.npz");
     set.save(&npz, false).unwrap();
@@ -101,8 +118,12 @@ fn corrupted_files_are_errors_never_panics_or_hangs() {
 
     let budget = Duration::from_secs(3);
     let mut total = 0;
-    total += fuzz("npz", &std::fs::read(&npz).unwrap(), budget, |p| DemoSet::load(p).is_ok());
-    total += fuzz("safetensors", &std::fs::read(&st).unwrap(), budget, |p| TensorStore::load(p).is_ok());
+    total += fuzz("npz", &std::fs::read(&npz).unwrap(), budget, |p| {
+        DemoSet::load(p).is_ok()
+    });
+    total += fuzz("safetensors", &std::fs::read(&st).unwrap(), budget, |p| {
+        TensorStore::load(p).is_ok()
+    });
     total += fuzz("config", toml_text.as_bytes(), budget, |p| {
         let text = String::from_utf8_lossy(&std::fs::read(p).unwrap()).into_owned();
         TrainConfig::from_toml(&text, "fuzz").is_ok()

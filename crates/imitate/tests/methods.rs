@@ -214,7 +214,11 @@ fn a_config_file_trains_the_method_it_names_and_nothing_else() {
     // `algo` alone picks that method's defaults for [method].
     let c = TrainConfig::from_toml("algo = \"gail\"\n", "c.toml").unwrap();
     assert_eq!(c, TrainConfig::for_method("gail").unwrap());
-    let err = |text: &str| TrainConfig::from_toml(text, "c.toml").unwrap_err().to_string();
+    let err = |text: &str| {
+        TrainConfig::from_toml(text, "c.toml")
+            .unwrap_err()
+            .to_string()
+    };
     // A misspelled key anywhere in a file is refused, naming it.
     let e = err("algo = \"gail\"\n[ppo]\nn_env = 3\n");
     assert!(e.contains("ppo.n_env"), "{e}");

@@ -17,7 +17,10 @@ fn the_registry_opens_every_mujoco_env_by_name() {
         let f = imitate::env::factory(name, &Default::default()).unwrap();
         assert_eq!(f().unwrap().spec().id, *name);
     }
-    let e = imitate::env::make("walker3d", None).err().unwrap().to_string();
+    let e = imitate::env::make("walker3d", None)
+        .err()
+        .unwrap()
+        .to_string();
     assert!(e.contains("walker3d") && e.contains("humanoid"), "{e}");
 }
 

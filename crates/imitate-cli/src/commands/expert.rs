@@ -51,7 +51,8 @@ fn describe(goal: Option<f64>, pos: Option<[f64; 2]>) -> String {
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
-    let mut cfg: ExpertConfig = imitate::experiment::overrides::apply(&ExpertConfig::default(), &a.set)?;
+    let mut cfg: ExpertConfig =
+        imitate::experiment::overrides::apply(&ExpertConfig::default(), &a.set)?;
     if let Some(n) = a.env_steps {
         cfg.total_env_steps = n;
     }

@@ -49,7 +49,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
                     .with_context(|| format!("parsing {}", p.display()))
             });
         match read {
-            Ok(s) => by.entry((s.env.clone(), s.algo.clone())).or_default().push(s),
+            Ok(s) => by
+                .entry((s.env.clone(), s.algo.clone()))
+                .or_default()
+                .push(s),
             // One unreadable run (still training, or killed) must not stop the table.
             Err(e) => skipped.push(format!("{e:#}")),
         }

@@ -46,14 +46,33 @@ struct CellStatus {
 /// The arguments of `imitate train` for a cell (fresh or resumed).
 fn train_args(c: &Cell) -> Vec<String> {
     if c.can_resume() {
-        return vec!["train".into(), "--resume".into(), c.dir.display().to_string(), "-q".into()];
+        return vec![
+            "train".into(),
+            "--resume".into(),
+            c.dir.display().to_string(),
+            "-q".into(),
+        ];
     }
-    let mut a: Vec<String> = ["train", "--env", &c.env, "--algo", &c.algo, "--seed", &c.seed.to_string()]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let mut a: Vec<String> = [
+        "train",
+        "--env",
+        &c.env,
+        "--algo",
+        &c.algo,
+        "--seed",
+        &c.seed.to_string(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     a.extend(["--demos".into(), c.demos.display().to_string()]);
-    a.extend(["--out".into(), c.dir.display().to_string(), "--force".into(), "-q".into(), "--no-progress".into()]);
+    a.extend([
+        "--out".into(),
+        c.dir.display().to_string(),
+        "--force".into(),
+        "-q".into(),
+        "--no-progress".into(),
+    ]);
     if let Some(n) = c.env_steps {
         a.extend(["--env-steps".into(), n.to_string()]);
     }
@@ -73,7 +92,12 @@ fn demo_args(c: &Cell) -> Vec<String> {
         a.extend(["--env-param".into(), format!("{k}={v}")]);
     }
     a.extend(c.demo_params.args());
-    a.extend(["--out".into(), c.demos.display().to_string(), "-q".into(), "--no-progress".into()]);
+    a.extend([
+        "--out".into(),
+        c.demos.display().to_string(),
+        "-q".into(),
+        "--no-progress".into(),
+    ]);
     a
 }
 
@@ -101,7 +125,10 @@ fn spawn(args: &[String], log: &Path) -> Result<Child> {
 
 fn write_status(dir: &Path, name: &str, status: &BTreeMap<String, CellStatus>) -> Result<()> {
     let v = serde_json::json!({ "sweep": name, "cells": status });
-    imitate::files::write_atomic(&dir.join("sweep.json"), serde_json::to_string_pretty(&v)?.as_bytes())?;
+    imitate::files::write_atomic(
+        &dir.join("sweep.json"),
+        serde_json::to_string_pretty(&v)?.as_bytes(),
+    )?;
     Ok(())
 }
 
@@ -115,13 +142,22 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let cells = spec.cells(&dir);
     if a.dry_run {
         for c in &cells {
-            let what = if c.is_done() { "done" } else if c.can_resume() { "resume" } else { "train" };
+            let what = if c.is_done() {
+                "done"
+            } else if c.can_resume() {
+                "resume"
+            } else {
+                "train"
+            };
             crate::ui::stdout(&format!("{what:<7}{}\n", c.id()))?;
         }
         return Ok(());
     }
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    imitate::files::write_atomic(&dir.join("spec.toml"), toml::to_string_pretty(&spec)?.as_bytes())?;
+    imitate::files::write_atomic(
+        &dir.join("spec.toml"),
+        toml::to_string_pretty(&spec)?.as_bytes(),
+    )?;
     let logs = dir.join("logs");
     let log_of = |id: &str| logs.join(format!("{}.log", id.replace('/', "_")));
     let mut status: BTreeMap<String, CellStatus> = BTreeMap::new();
@@ -135,7 +171,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         }
     }
     for c in files {
-        let log = logs.join(format!("demos-{}.log", c.demos.file_stem().unwrap_or_default().to_string_lossy()));
+        let log = logs.join(format!(
+            "demos-{}.log",
+            c.demos.file_stem().unwrap_or_default().to_string_lossy()
+        ));
         ui.info(format!("building {} ({})", c.demos.display(), c.env));
         let ok = spawn(&demo_args(c), &log)?.wait()?.success();
         if !ok {
@@ -148,9 +187,25 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     for (i, c) in cells.iter().enumerate() {
         let id = c.id();
         if c.is_done() {
-            status.insert(id, CellStatus { status: "done", attempts: 0, seconds: 0.0, error: None });
+            status.insert(
+                id,
+                CellStatus {
+                    status: "done",
+                    attempts: 0,
+                    seconds: 0.0,
+                    error: None,
+                },
+            );
         } else if let Some(e) = bad_demos.get(&c.demos) {
-            status.insert(id, CellStatus { status: "failed", attempts: 0, seconds: 0.0, error: Some(format!("demonstrations: {e}")) });
+            status.insert(
+                id,
+                CellStatus {
+                    status: "failed",
+                    attempts: 0,
+                    seconds: 0.0,
+                    error: Some(format!("demonstrations: {e}")),
+                },
+            );
         } else {
             pending.push((i, 0));
         }
@@ -170,10 +225,20 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let mut durations: Vec<f64> = Vec::new();
     while !pending.is_empty() || !running.is_empty() {
         while running.len() < a.jobs {
-            let Some((i, attempts)) = pending.pop() else { break };
+            let Some((i, attempts)) = pending.pop() else {
+                break;
+            };
             let c = &cells[i];
             let child = spawn(&train_args(c), &log_of(&c.id()))?;
-            status.insert(c.id(), CellStatus { status: "running", attempts: attempts + 1, seconds: 0.0, error: None });
+            status.insert(
+                c.id(),
+                CellStatus {
+                    status: "running",
+                    attempts: attempts + 1,
+                    seconds: 0.0,
+                    error: None,
+                },
+            );
             running.push((i, attempts + 1, child, Instant::now()));
             write_status(&dir, &spec.name, &status)?;
         }
@@ -189,18 +254,40 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
             let secs = t0.elapsed().as_secs_f64();
             if exit.success() && c.is_done() {
                 durations.push(secs);
-                status.insert(c.id(), CellStatus { status: "done", attempts, seconds: secs, error: None });
+                status.insert(
+                    c.id(),
+                    CellStatus {
+                        status: "done",
+                        attempts,
+                        seconds: secs,
+                        error: None,
+                    },
+                );
             } else if attempts <= a.retries {
-                ui.info(format!("{} failed (attempt {attempts}): {}; retrying", c.id(), tail(&log_of(&c.id()))));
+                ui.info(format!(
+                    "{} failed (attempt {attempts}): {}; retrying",
+                    c.id(),
+                    tail(&log_of(&c.id()))
+                ));
                 pending.push((i, attempts));
             } else {
                 let e = tail(&log_of(&c.id()));
                 ui.info(format!("{} failed after {attempts} attempts: {e}", c.id()));
-                status.insert(c.id(), CellStatus { status: "failed", attempts, seconds: secs, error: Some(e) });
+                status.insert(
+                    c.id(),
+                    CellStatus {
+                        status: "failed",
+                        attempts,
+                        seconds: secs,
+                        error: Some(e),
+                    },
+                );
             }
             write_status(&dir, &spec.name, &status)?;
         }
-        if last_report.elapsed() > Duration::from_secs(10) || (pending.is_empty() && running.is_empty()) {
+        if last_report.elapsed() > Duration::from_secs(10)
+            || (pending.is_empty() && running.is_empty())
+        {
             last_report = Instant::now();
             let count = |s: &str| status.values().filter(|c| c.status == s).count();
             let left = pending.len() + running.len();
@@ -226,8 +313,17 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .map(|(id, s)| format!("{id}: {}", s.error.clone().unwrap_or_default()))
         .collect();
     if !failed.is_empty() {
-        anyhow::bail!("{} of {total} cells failed (details in {}):\n{}", failed.len(), dir.join("sweep.json").display(), failed.join("\n"));
+        anyhow::bail!(
+            "{} of {total} cells failed (details in {}):\n{}",
+            failed.len(),
+            dir.join("sweep.json").display(),
+            failed.join("\n")
+        );
     }
-    ui.info(format!("sweep {}: all {total} cells done in {}", spec.name, dir.display()));
+    ui.info(format!(
+        "sweep {}: all {total} cells done in {}",
+        spec.name,
+        dir.display()
+    ));
     Ok(())
 }

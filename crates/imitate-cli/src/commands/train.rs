@@ -95,10 +95,9 @@ pub fn config(a: &Args) -> Result<TrainConfig> {
     for s in &a.set {
         sets.push(parse_assignment(s)?);
     }
-    let what = a
-        .config
-        .as_ref()
-        .map_or("the flags".to_string(), |p| format!("{} and the flags", p.display()));
+    let what = a.config.as_ref().map_or("the flags".to_string(), |p| {
+        format!("{} and the flags", p.display())
+    });
     TrainConfig::build(file.as_ref(), &sets).with_context(|| format!("config from {what}"))
 }
 
@@ -118,7 +117,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}-s{}", cfg.algo, cfg.env, cfg.seed)));
     // Read and check every input before anything is written.
-    if out.exists() && !a.force && std::fs::read_dir(&out).map_or(true, |mut d| d.next().is_some()) {
+    if out.exists() && !a.force && std::fs::read_dir(&out).map_or(true, |mut d| d.next().is_some())
+    {
         return Err(imitate::Error::Exists(out.clone()).into());
     }
     let (demos, built) = match &a.demos {
@@ -131,7 +131,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         }
         None => {
             let mut env = make()?;
-            let mut ex = imitate::rl::expert::demonstrator(&spec, None).context("no --demos given")?;
+            let mut ex =
+                imitate::rl::expert::demonstrator(&spec, None).context("no --demos given")?;
             let set = build_demo_set(
                 env.as_mut(),
                 ex.as_mut(),
@@ -169,7 +170,10 @@ fn resume(dir: &std::path::Path, ui: &Ui) -> Result<()> {
     let mut run = RunDir::open(dir)?;
     let cfg = TrainConfig::from_run(&run)?;
     if dir.join("summary.json").exists() {
-        anyhow::bail!("{} is a finished run (it has summary.json): nothing to resume", dir.display());
+        anyhow::bail!(
+            "{} is a finished run (it has summary.json): nothing to resume",
+            dir.display()
+        );
     }
     let point = run.checkpoint("resume");
     if !point.exists() {
@@ -193,7 +197,15 @@ fn resume(dir: &std::path::Path, ui: &Ui) -> Result<()> {
     };
     let store = imitate::nn::TensorStore::load(&point)
         .with_context(|| format!("loading the resume point {}", point.display()))?;
-    fit(&cfg, &*make, &demos, clf.as_mut(), &mut run, Some(&store), ui)
+    fit(
+        &cfg,
+        &*make,
+        &demos,
+        clf.as_mut(),
+        &mut run,
+        Some(&store),
+        ui,
+    )
 }
 
 /// Trains (or continues) with a progress bar and reports the result.

@@ -12,22 +12,22 @@
 
 use std::time::Instant;
 
-use super::discriminator::SplitPass;
 use super::disc_step::{sample_rows, DiscOpt, DiscStep};
+use super::discriminator::SplitPass;
 use super::expert_data::{pairs, ExpertData};
 use super::learner::Learner;
 use super::method::RowHeads;
 use super::prior::PriorTrainer;
 use super::record::{DiscStats, IterRecord, PhaseTimes};
 use super::run::Trainer;
-use crate::error::ensure_finite;
-use crate::nn::TensorStore;
 use super::TrainConfig;
 use crate::data::DemoSet;
 use crate::env::{EnvSpec, VecEnv};
+use crate::error::ensure_finite;
 use crate::error::Result;
 use crate::metrics::classifier::argmax;
 use crate::nn::loss::{log_softmax, softmax};
+use crate::nn::TensorStore;
 use crate::rl::{Rollout, SkillPrior};
 use crate::rng::{child_seed, seeded, Rng};
 
@@ -75,7 +75,10 @@ impl AdversarialTrainer {
                 .map(|p| p.max(1e-6).ln())
                 .collect();
         }
-        let disc = learner.disc.as_ref().expect("adversarial learners have one");
+        let disc = learner
+            .disc
+            .as_ref()
+            .expect("adversarial learners have one");
         let opt = DiscOpt::new(disc, method.disc());
         let prior = method
             .prior(0)
@@ -262,9 +265,19 @@ impl Trainer for AdversarialTrainer {
         let disc = self.learner.disc.as_ref().expect("adversarial learner");
         let stats: Vec<f32> = phase.stats.columns().iter().map(|c| c.1 as f32).collect();
         ensure_finite("discriminator", it, "a discriminator loss", &stats)?;
-        for (name, m) in [("discriminator body", Some(&disc.body)), ("D head", Some(&disc.d)), ("Q^c head", disc.qc.as_ref()), ("Q^ε head", disc.qe.as_ref())] {
+        for (name, m) in [
+            ("discriminator body", Some(&disc.body)),
+            ("D head", Some(&disc.d)),
+            ("Q^c head", disc.qc.as_ref()),
+            ("Q^ε head", disc.qe.as_ref()),
+        ] {
             if let Some(m) = m {
-                ensure_finite("discriminator", it, &format!("the {name}'s weights"), &m.params)?;
+                ensure_finite(
+                    "discriminator",
+                    it,
+                    &format!("the {name}'s weights"),
+                    &m.params,
+                )?;
             }
         }
         self.compute_rewards(&pi_x, &codes);
@@ -299,10 +312,20 @@ impl Trainer for AdversarialTrainer {
         };
         rec.set_prior(&l.latent.probs());
         let p = &rec.ppo;
-        ensure_finite("PPO", it, "a PPO loss", &[p.policy_loss, p.value_loss, p.approx_kl, p.grad_norm])?;
+        ensure_finite(
+            "PPO",
+            it,
+            "a PPO loss",
+            &[p.policy_loss, p.value_loss, p.approx_kl, p.grad_norm],
+        )?;
         ensure_finite("PPO", it, "the policy's weights", &l.ppo.policy.net.params)?;
         ensure_finite("PPO", it, "the policy's log std", &l.ppo.policy.log_std)?;
-        ensure_finite("PPO", it, "the value network's weights", &l.ppo.value.params)?;
+        ensure_finite(
+            "PPO",
+            it,
+            "the value network's weights",
+            &l.ppo.value.params,
+        )?;
         ensure_finite("PPO", it, "the skill logits θ of p(c)", &l.latent.theta)?;
         let times = PhaseTimes {
             rollout_s: (t1 - t0).as_secs_f64(),
@@ -345,8 +368,10 @@ impl Trainer for AdversarialTrainer {
             m.load_optimizers(store)?;
         }
         self.rng = store.get_rng("state.rng")?;
-        self.venv.set_state(&store.get_json::<serde_json::Value>("state.envs")?)?;
-        self.ro.set_state(&store.get_json::<serde_json::Value>("state.rollout")?)
+        self.venv
+            .set_state(&store.get_json::<serde_json::Value>("state.envs")?)?;
+        self.ro
+            .set_state(&store.get_json::<serde_json::Value>("state.rollout")?)
     }
 
     fn steps_per_iteration(&self) -> usize {

@@ -22,12 +22,12 @@ use super::config::positive;
 use super::learner::Learner;
 use super::record::{IterRecord, PhaseTimes};
 use super::run::Trainer;
-use crate::error::ensure_finite;
-use crate::nn::TensorStore;
 use super::{Algo, MethodConfig, TrainConfig};
 use crate::data::{DemoSet, Split, Transitions};
 use crate::env::EnvSpec;
+use crate::error::ensure_finite;
 use crate::error::Result;
+use crate::nn::TensorStore;
 use crate::nn::{loss::mse, Adam, AdamConfig, MlpCache};
 use crate::rl::policy::Squash;
 use crate::rl::LatentSource;
@@ -125,7 +125,12 @@ impl BcTrainer {
 
     /// The training rows of `bc` in `demos`; a data error names the file
     /// when there are none or a per-mode row lacks its label.
-    pub fn rows(bc: &BcConfig, algo: &str, demos: &DemoSet, num_modes: usize) -> Result<Transitions> {
+    pub fn rows(
+        bc: &BcConfig,
+        algo: &str,
+        demos: &DemoSet,
+        num_modes: usize,
+    ) -> Result<Transitions> {
         let rows = if bc.per_mode {
             demos.data.of_split(Split::Labeled)
         } else {
@@ -185,7 +190,10 @@ impl Trainer for BcTrainer {
                 y.extend_from_slice(&self.target[i * a..(i + 1) * a]);
             }
             // [m, obs + latent] -> mean [m, act]
-            let mean = policy.net.forward(&x, chunk.len(), &mut self.cache).to_vec();
+            let mean = policy
+                .net
+                .forward(&x, chunk.len(), &mut self.cache)
+                .to_vec();
             let mut dy = vec![0.0; mean.len()];
             total += mse(&mean, &y, 1.0, &mut dy);
             n_mb += 1;
@@ -201,8 +209,18 @@ impl Trainer for BcTrainer {
             ..Default::default()
         };
         rec.set_prior(&self.learner.latent.probs());
-        ensure_finite("behaviour-cloning", epoch, "the regression loss", &[rec.bc_mse])?;
-        ensure_finite("behaviour-cloning", epoch, "the policy's weights", &self.learner.ppo.policy.net.params)?;
+        ensure_finite(
+            "behaviour-cloning",
+            epoch,
+            "the regression loss",
+            &[rec.bc_mse],
+        )?;
+        ensure_finite(
+            "behaviour-cloning",
+            epoch,
+            "the policy's weights",
+            &self.learner.ppo.policy.net.params,
+        )?;
         let times = PhaseTimes {
             ppo_s: t0.elapsed().as_secs_f64(),
             ..Default::default()
@@ -233,7 +251,10 @@ impl Trainer for BcTrainer {
         let mut sorted = order.clone();
         sorted.sort_unstable();
         if sorted != (0..self.rows.len()).collect::<Vec<_>>() {
-            return Err(crate::Error::config("resume", "the saved row order does not fit these demonstrations"));
+            return Err(crate::Error::config(
+                "resume",
+                "the saved row order does not fit these demonstrations",
+            ));
         }
         self.order = order;
         Ok(())

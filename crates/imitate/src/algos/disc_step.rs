@@ -91,7 +91,12 @@ impl DiscStep<'_> {
             &zeros,
             0.5 * c.gan_coef * policy_share,
             &mut self.dd[..b],
-        ) + bce_with_logits(&d[b..2 * b], &ones, 0.5 * c.gan_coef, &mut self.dd[b..2 * b]);
+        ) + bce_with_logits(
+            &d[b..2 * b],
+            &ones,
+            0.5 * c.gan_coef,
+            &mut self.dd[b..2 * b],
+        );
         self.stats.gan_loss += 0.5 * gl;
         self.stats.acc_policy += d[..b].iter().filter(|&&v| v < 0.0).count() as f32 / b as f32;
         self.stats.acc_expert += d[b..2 * b].iter().filter(|&&v| v > 0.0).count() as f32 / b as f32;
@@ -112,7 +117,13 @@ impl DiscStep<'_> {
     /// `Q^c` as a posterior on policy rows: cross-entropy with their code (InfoGAIL).
     pub fn qc_posterior(&mut self, coef: f32) {
         let (b, k) = (self.b, self.k);
-        softmax_cross_entropy(&self.pass.qc[..b * k], self.codes, k, coef, &mut self.dqc[..b * k]);
+        softmax_cross_entropy(
+            &self.pass.qc[..b * k],
+            self.codes,
+            k,
+            coef,
+            &mut self.dqc[..b * k],
+        );
     }
 
     /// `Q^c` supervised on the labeled rows (L_IS¹; ACGAIL's auxiliary classifier).
@@ -163,7 +174,8 @@ impl DiscStep<'_> {
             self.dd[b + i] -= g;
         }
         self.stats.grad_penalty += pen / b as f32;
-        self.aux.backward(self.disc, Some(&dd2), None, None, self.grads);
+        self.aux
+            .backward(self.disc, Some(&dd2), None, None, self.grads);
     }
 }
 

@@ -203,7 +203,11 @@ impl Method for EssInfoGail {
             c.reward,
             c.task_reward_coef,
             c.info_reward_coef,
-            if c.eps_dim > 0 { c.eps_reward_coef } else { 0.0 },
+            if c.eps_dim > 0 {
+                c.eps_reward_coef
+            } else {
+                0.0
+            },
         )
     }
     fn prior(&self, it: usize) -> Option<PriorLearning> {

@@ -34,8 +34,12 @@ impl Learner {
         match super::build(cfg)? {
             Algo::Adversarial(mut method) => {
                 let parts = method.parts();
-                let latent =
-                    LatentSpace::new(parts.skill_prior, num_modes, parts.eps_dim, parts.gumbel_tau);
+                let latent = LatentSpace::new(
+                    parts.skill_prior,
+                    num_modes,
+                    parts.eps_dim,
+                    parts.gumbel_tau,
+                );
                 let mut ppo_cfg = cfg.ppo.clone();
                 ppo_cfg.entropy_coef += parts.entropy_bonus;
                 let ppo = Ppo::new(ppo_cfg, obs_dim + latent.dim(), act_dim, rng)?;
@@ -88,7 +92,8 @@ impl Learner {
             );
         }
         st.metadata.insert("algo".into(), cfg.algo.clone());
-        let json = serde_json::to_string(cfg).map_err(|e| Error::config("config", e.to_string()))?;
+        let json =
+            serde_json::to_string(cfg).map_err(|e| Error::config("config", e.to_string()))?;
         st.metadata.insert("config".into(), json);
         Ok(st)
     }

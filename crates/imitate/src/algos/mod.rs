@@ -113,7 +113,11 @@ pub fn entry(name: &str) -> Result<&'static Entry> {
             "algo",
             format!(
                 "unknown method `{name}` (known: {})",
-                METHODS.iter().map(|m| m.name).collect::<Vec<_>>().join(", ")
+                METHODS
+                    .iter()
+                    .map(|m| m.name)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
         )
     })

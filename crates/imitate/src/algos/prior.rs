@@ -39,7 +39,6 @@ impl PriorTrainer {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
     /// The optimiser (its state is saved as `opt.prior` for resuming).
     pub fn optimizer(&mut self) -> &mut Adam {
         &mut self.opt
@@ -52,6 +51,7 @@ impl PriorTrainer {
 
     /// One PPO update that also steps θ; `pbar: [K]` is `Q^c`'s mean label
     /// distribution on the unlabeled expert data this iteration (empty: none).
+    #[allow(clippy::too_many_arguments)]
     pub fn ppo_update(
         &mut self,
         ppo: &mut Ppo,

@@ -14,8 +14,8 @@ use crate::data::DemoSet;
 use crate::env::Env;
 use crate::error::Result;
 use crate::experiment::RunDir;
-use crate::nn::TensorStore;
 use crate::metrics::{evaluate, BehaviourClassifier};
+use crate::nn::TensorStore;
 use crate::rng::child_seed;
 
 /// A training procedure, one iteration at a time.
@@ -121,14 +121,20 @@ pub fn train_from(
             if algo != cfg.algo {
                 return Err(crate::Error::config(
                     "resume",
-                    format!("the checkpoint is of `{algo}`, the run's config says `{}`", cfg.algo),
+                    format!(
+                        "the checkpoint is of `{algo}`, the run's config says `{}`",
+                        cfg.algo
+                    ),
                 ));
             }
             trainer.learner().load(st)?;
             trainer.load_state(st)?;
             let done: usize = st.get_json("resume.iterations")?;
             if done >= iterations {
-                return Err(crate::Error::config("resume", "the checkpoint is past the run's last iteration"));
+                return Err(crate::Error::config(
+                    "resume",
+                    "the checkpoint is past the run's last iteration",
+                ));
             }
             if let Some(rd) = run.as_deref_mut() {
                 rd.resume_metrics(done)?;
@@ -181,7 +187,11 @@ pub fn train_from(
                 st.put_json("resume.algo", serde_json::json!(cfg.algo));
                 st.put_json("resume.iterations", serde_json::json!(it + 1));
                 summary.wall_s = rec.wall_s;
-                st.put_json("resume.summary", serde_json::to_value(&summary).map_err(|e| crate::Error::config("resume", e.to_string()))?);
+                st.put_json(
+                    "resume.summary",
+                    serde_json::to_value(&summary)
+                        .map_err(|e| crate::Error::config("resume", e.to_string()))?,
+                );
                 st.save(&rd.checkpoint("resume"))?;
             }
         }

@@ -32,8 +32,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::config::{positive, weights, DiscConfig};
-use super::discriminator::SplitPass;
 use super::disc_step::{sample_rows, DiscStep};
+use super::discriminator::SplitPass;
 use super::expert_data::with_label;
 use super::losses::selector_adversarial;
 use super::method::{Labels, Method, Parts, RealSide, RowHeads};
@@ -121,7 +121,10 @@ impl MethodConfig for TripleGailConfig {
         }
         positive("method.selector.lr", s.lr as f64)?;
         if s.hidden.contains(&0) {
-            return Err(crate::Error::config("method.selector.hidden", "widths must be ≥ 1"));
+            return Err(crate::Error::config(
+                "method.selector.hidden",
+                "widths must be ≥ 1",
+            ));
         }
         self.disc.validate()
     }
@@ -204,7 +207,15 @@ fn selector_phase(s: &mut DiscStep, sel: &mut Selector, cfg: &TripleGailConfig) 
     let (b, k, disc, ex) = (s.b, s.k, s.disc, s.ex);
     let w = disc.body.input_dim() - k;
     let (mut u, mut lab, mut idx) = (Vec::new(), Vec::new(), Vec::new());
-    sample_rows(&ex.sel_unl, w, ex.sel_unl.len() / w, b, s.rng, &mut u, &mut idx);
+    sample_rows(
+        &ex.sel_unl,
+        w,
+        ex.sel_unl.len() / w,
+        b,
+        s.rng,
+        &mut u,
+        &mut idx,
+    );
     // D's fake side: (s, a, c ~ C(·|s,a)).
     let picked = pick_labels(sel, &u, b, k, s.rng);
     let mut pass = SplitPass::default();
@@ -233,7 +244,17 @@ fn selector_phase(s: &mut DiscStep, sel: &mut Selector, cfg: &TripleGailConfig) 
         .chunks_exact(w + k)
         .flat_map(|r| r[..w].iter().copied())
         .collect();
-    let st = selector_step(sel, &cfg.selector, k, &u, &all.d, &lab, &lab_y, &pi, s.codes);
+    let st = selector_step(
+        sel,
+        &cfg.selector,
+        k,
+        &u,
+        &all.d,
+        &lab,
+        &lab_y,
+        &pi,
+        s.codes,
+    );
     s.stats.qc_labeled_acc += st.labeled_acc;
     s.stats.qc_policy_acc += st.policy_acc;
     st.adversarial

@@ -96,10 +96,16 @@ impl VecEnv {
         let obs: Vec<f32> = super::state_field(&id, s, "obs")?;
         let episodes: Vec<u64> = super::state_field(&id, s, "episodes")?;
         let envs: Vec<serde_json::Value> = super::state_field(&id, s, "envs")?;
-        if obs.len() != self.obs.len() || episodes.len() != self.envs.len() || envs.len() != self.envs.len() {
+        if obs.len() != self.obs.len()
+            || episodes.len() != self.envs.len()
+            || envs.len() != self.envs.len()
+        {
             return Err(crate::Error::Env {
                 env: id,
-                why: format!("saved state is for another number of envs (this run has {})", self.envs.len()),
+                why: format!(
+                    "saved state is for another number of envs (this run has {})",
+                    self.envs.len()
+                ),
             });
         }
         for (e, st) in self.envs.iter_mut().zip(&envs) {

@@ -170,7 +170,10 @@ impl RunDir {
         if kept.len() < rows {
             return Err(Error::format(
                 &p,
-                format!("has {} whole rows; the checkpoint covers {rows}", kept.len()),
+                format!(
+                    "has {} whole rows; the checkpoint covers {rows}",
+                    kept.len()
+                ),
             ));
         }
         let body = format!("{header}{}", kept.concat());

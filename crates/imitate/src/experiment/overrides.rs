@@ -122,9 +122,13 @@ mod tests {
     #[test]
     fn unknown_keys_are_refused_with_their_path() {
         let mut base = table("a = 1\n[b]\nc = 2\n");
-        let e = merge(&mut base, &table("[b]\nd = 3\n"), "").unwrap_err().to_string();
+        let e = merge(&mut base, &table("[b]\nd = 3\n"), "")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`b.d`") && e.contains("known here: c"), "{e}");
-        let e = set(&mut base, "b.c.x", Value::Integer(1)).unwrap_err().to_string();
+        let e = set(&mut base, "b.c.x", Value::Integer(1))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not a table"), "{e}");
         assert!(set(&mut base, "zz", Value::Integer(1)).is_err());
         set(&mut base, "b.c", Value::Integer(7)).unwrap();
@@ -143,7 +147,15 @@ mod tests {
     #[test]
     fn assignments_parse_as_toml_else_string() {
         assert_eq!(parse_assignment("a.b=3").unwrap().1, Value::Integer(3));
-        assert_eq!(parse_assignment("x=[1, 2]").unwrap().1.as_array().unwrap().len(), 2);
+        assert_eq!(
+            parse_assignment("x=[1, 2]")
+                .unwrap()
+                .1
+                .as_array()
+                .unwrap()
+                .len(),
+            2
+        );
         assert_eq!(
             parse_assignment("env=reacher6").unwrap().1,
             Value::String("reacher6".into())

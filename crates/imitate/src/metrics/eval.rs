@@ -7,9 +7,9 @@ use serde::{Deserialize, Serialize};
 
 use super::classifier::{features, BehaviourClassifier};
 use super::cluster::{ent, nmi};
-use crate::rl::LatentSpace;
 use crate::env::{Env, VecEnv};
 use crate::error::Result;
+use crate::rl::LatentSpace;
 use crate::rl::{GaussianPolicy, LatentSource, Rollout};
 use crate::rng::{child_seed, seeded};
 
@@ -109,11 +109,26 @@ impl EvalRollouts {
         };
         let mut m = std::collections::BTreeMap::new();
         m.insert("obs".into(), Array::f32(vec![n, d], cat(&|r| &r.obs)));
-        m.insert("next_obs".into(), Array::f32(vec![n, d], cat(&|r| &r.next_obs)));
-        m.insert("actions".into(), Array::f32(vec![n, act], cat(&|r| &r.actions)));
-        m.insert("latent".into(), Array::f32(vec![n, ld], cat(&|r| &r.latent)));
-        m.insert("position".into(), Array::f32(vec![n, 2], cat(&|r| &r.positions)));
-        m.insert("eval_reward".into(), Array::f32(vec![n], cat(&|r| &r.eval_reward)));
+        m.insert(
+            "next_obs".into(),
+            Array::f32(vec![n, d], cat(&|r| &r.next_obs)),
+        );
+        m.insert(
+            "actions".into(),
+            Array::f32(vec![n, act], cat(&|r| &r.actions)),
+        );
+        m.insert(
+            "latent".into(),
+            Array::f32(vec![n, ld], cat(&|r| &r.latent)),
+        );
+        m.insert(
+            "position".into(),
+            Array::f32(vec![n, 2], cat(&|r| &r.positions)),
+        );
+        m.insert(
+            "eval_reward".into(),
+            Array::f32(vec![n], cat(&|r| &r.eval_reward)),
+        );
         let code = (self.per_code.iter().enumerate())
             .flat_map(|(j, r)| std::iter::repeat_n(j as i64, r.len()))
             .collect();
@@ -128,7 +143,10 @@ impl EvalRollouts {
             .flat_map(|r| r.episode_end.iter().cloned())
             .collect();
         m.insert("done".into(), Array::bool(done));
-        m.insert("n_envs".into(), Array::i64(vec![first.map_or(0, |r| r.n_envs as i64)]));
+        m.insert(
+            "n_envs".into(),
+            Array::i64(vec![first.map_or(0, |r| r.n_envs as i64)]),
+        );
         m.insert("env_id".into(), Array::string(env_id));
         write_npz(path, &m)
     }

@@ -75,15 +75,20 @@ impl Adam {
     /// Restores what [`Adam::save_into`] wrote (same parameter count).
     pub fn load_from(&mut self, store: &super::TensorStore, prefix: &str) -> crate::Result<()> {
         let n = self.m.len();
-        self.m.copy_from_slice(store.get(&format!("{prefix}.m"), &[n])?);
-        self.v.copy_from_slice(store.get(&format!("{prefix}.v"), &[n])?);
+        self.m
+            .copy_from_slice(store.get(&format!("{prefix}.m"), &[n])?);
+        self.v
+            .copy_from_slice(store.get(&format!("{prefix}.v"), &[n])?);
         let bad = || crate::Error::config(prefix, "checkpoint lacks this optimiser's step count");
         let meta: serde_json::Value = store
             .metadata
             .get(prefix)
             .and_then(|s| serde_json::from_str(s).ok())
             .ok_or_else(bad)?;
-        self.t = meta["t"].as_u64().and_then(|t| u32::try_from(t).ok()).ok_or_else(bad)?;
+        self.t = meta["t"]
+            .as_u64()
+            .and_then(|t| u32::try_from(t).ok())
+            .ok_or_else(bad)?;
         self.config.lr = meta["lr"].as_f64().ok_or_else(bad)? as f32;
         Ok(())
     }

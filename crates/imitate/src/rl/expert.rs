@@ -219,7 +219,10 @@ pub fn resume_expert(
     if !p.exists() {
         return Err(Error::config(
             "resume",
-            format!("{} does not exist: no interrupted training of mode {mode} to continue", p.display()),
+            format!(
+                "{} does not exist: no interrupted training of mode {mode} to continue",
+                p.display()
+            ),
         ));
     }
     let st = TensorStore::load(&p)?;
@@ -256,11 +259,17 @@ fn train_expert_from(
             if let Some(n) = &norm {
                 let saved: ObsNormalizer = st.get_json("expert.obs_norm")?;
                 if saved.mean.len() != obs_dim {
-                    return Err(Error::config("resume", "the saved normaliser is for another observation width"));
+                    return Err(Error::config(
+                        "resume",
+                        "the saved normaliser is for another observation width",
+                    ));
                 }
                 *n.lock().expect("normaliser lock") = saved;
             }
-            (st.get_json("expert.recent")?, st.get_json("expert.train_seconds")?)
+            (
+                st.get_json("expert.recent")?,
+                st.get_json("expert.train_seconds")?,
+            )
         }
         None => (Vec::new(), 0.0),
     };
@@ -279,12 +288,21 @@ fn train_expert_from(
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let point = resume_path(dir, mode);
     let mut write = |mut st: TensorStore, _it: usize| -> Result<()> {
-        st.put_json("expert.config", serde_json::to_value(config).expect("config serialises"));
+        st.put_json(
+            "expert.config",
+            serde_json::to_value(config).expect("config serialises"),
+        );
         st.put_json("expert.seed", serde_json::json!(seed));
         st.put_json("expert.recent", serde_json::json!(*recent_cell.borrow()));
-        st.put_json("expert.train_seconds", serde_json::json!(seconds0 + t.elapsed().as_secs_f64()));
+        st.put_json(
+            "expert.train_seconds",
+            serde_json::json!(seconds0 + t.elapsed().as_secs_f64()),
+        );
         if let Some(n) = &norm {
-            st.put_json("expert.obs_norm", serde_json::to_value(&*n.lock().expect("normaliser lock")).expect("serialises"));
+            st.put_json(
+                "expert.obs_norm",
+                serde_json::to_value(&*n.lock().expect("normaliser lock")).expect("serialises"),
+            );
         }
         st.save(&point)
     };

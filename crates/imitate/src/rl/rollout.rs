@@ -179,7 +179,10 @@ impl Rollout {
         let cur: Vec<f32> = serde_json::from_value(f("cur_latent")).map_err(bad)?;
         let running: Vec<(f32, f32, usize)> = serde_json::from_value(f("running")).map_err(bad)?;
         if cur.len() != self.cur_latent.len() || running.len() != self.running.len() {
-            return Err(crate::Error::config("rollout state", "saved for another env count or latent width"));
+            return Err(crate::Error::config(
+                "rollout state",
+                "saved for another env count or latent width",
+            ));
         }
         self.started = serde_json::from_value(f("started")).map_err(bad)?;
         self.cur_latent = cur;

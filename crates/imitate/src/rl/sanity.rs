@@ -47,7 +47,16 @@ pub fn train_on_task_reward(
     reward_scale: f32,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
 ) -> Result<Ppo> {
-    train_on_task_reward_from(make_env, mode, config, iterations, seed, reward_scale, on_iter, None)
+    train_on_task_reward_from(
+        make_env,
+        mode,
+        config,
+        iterations,
+        seed,
+        reward_scale,
+        on_iter,
+        None,
+    )
 }
 
 /// [`train_on_task_reward`] with resume points, continuing from one if given:
@@ -108,7 +117,10 @@ pub fn train_on_task_reward_from(
             mean_eval_reward: mean,
             ppo: stats,
         });
-        if let Some(r) = resume.as_mut().filter(|r| r.every > 0 && (it + 1) % r.every == 0 && it + 1 < iterations) {
+        if let Some(r) = resume
+            .as_mut()
+            .filter(|r| r.every > 0 && (it + 1) % r.every == 0 && it + 1 < iterations)
+        {
             let mut st = TensorStore::default();
             ppo.save_into(&mut st);
             ppo.save_optimizers(&mut st);

@@ -150,7 +150,12 @@ impl PpoConfig {
         positive("ppo.kl_schedule.target", k.target as f64)?;
         within("ppo.kl_schedule.factor", k.factor as f64, 1.0, f64::MAX)?;
         positive("ppo.kl_schedule.min_lr", k.min_lr as f64)?;
-        within("ppo.kl_schedule.max_lr", k.max_lr as f64, k.min_lr as f64, f64::MAX)?;
+        within(
+            "ppo.kl_schedule.max_lr",
+            k.max_lr as f64,
+            k.min_lr as f64,
+            f64::MAX,
+        )?;
         self.policy.validate()
     }
     /// Rows per iteration.
