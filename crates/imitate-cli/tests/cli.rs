@@ -3,26 +3,10 @@
 mod common;
 use common::imitate;
 
-const TINY: &[&str] = &[
-    "--env-steps",
-    "1920",
-    "--set",
-    "ppo.n_envs=16",
-    "--set",
-    "ppo.n_steps=60",
-    "--set",
-    "ppo.epochs=2",
-    "--set",
-    "method.disc.updates=2",
-    "--set",
-    "method.disc.batch=64",
-    "--set",
-    "eval.steps_per_code=120",
-    "--set",
-    "eval.repeats=1",
-    "--set",
-    "classifier.epochs=1",
-];
+/// The tiny budget of an adversarial run.
+fn tiny() -> Vec<&'static str> {
+    [common::TINY, common::DISC].concat()
+}
 
 #[test]
 fn demos_train_eval_round_trip() {
@@ -38,7 +22,7 @@ fn demos_train_eval_round_trip() {
     assert!(!ok && log.contains("--force"), "{log}");
 
     let mut args = vec!["train", "--demos", "d.npz", "--out", "run", "-q"];
-    args.extend_from_slice(TINY);
+    args.extend_from_slice(&tiny());
     let (ok, log) = imitate(d, &args);
     assert!(ok, "{log}");
     for f in [
@@ -213,7 +197,7 @@ fn mujoco_experts_demos_and_training() {
         "run",
     ];
     args.extend_from_slice(&env);
-    args.extend_from_slice(TINY);
+    args.extend_from_slice(&tiny());
     let (ok, out) = imitate(d, &args);
     assert!(ok, "{out}");
     assert!(d.join("run/summary.json").is_file());

@@ -8,31 +8,12 @@ use common::imitate;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-const TINY: &[&str] = &[
-    "--env-steps",
-    "1920",
-    "--set",
-    "ppo.n_envs=16",
-    "--set",
-    "ppo.n_steps=60",
-    "--set",
-    "ppo.epochs=2",
-    "--set",
-    "eval.steps_per_code=120",
-    "--set",
-    "eval.repeats=1",
-    "--set",
-    "classifier.epochs=1",
-    "-q",
-];
+use common::DISC;
 
-/// The discriminator's share of the budget (adversarial methods only).
-const DISC: &[&str] = &[
-    "--set",
-    "method.disc.batch=64",
-    "--set",
-    "method.disc.updates=2",
-];
+/// The tiny budget, quiet.
+fn tiny() -> Vec<&'static str> {
+    [common::TINY, &["-q"]].concat()
+}
 
 /// Runs the binary and returns (exit code, output).
 fn code(dir: &Path, args: &[&str]) -> (i32, String) {
@@ -52,20 +33,7 @@ fn code(dir: &Path, args: &[&str]) -> (i32, String) {
 }
 
 fn demos(d: &Path) {
-    let (ok, log) = imitate(
-        d,
-        &[
-            "demos",
-            "--per-mode",
-            "600",
-            "--label-fraction",
-            "0.05",
-            "--out",
-            "d.npz",
-            "-q",
-        ],
-    );
-    assert!(ok, "{log}");
+    common::small_demos(d);
 }
 
 #[test]
@@ -93,7 +61,7 @@ fn out_of_range_settings_are_refused_before_the_run_directory_exists() {
     for (i, (set, want)) in cases.iter().enumerate() {
         let out = format!("r{i}");
         let mut args = vec!["train", "--demos", "d.npz", "--out", &out];
-        args.extend_from_slice(TINY);
+        args.extend_from_slice(&tiny());
         args.extend_from_slice(DISC);
         args.extend_from_slice(&["--set", set]);
         let (c, log) = code(d, &args);
@@ -117,7 +85,7 @@ fn out_of_range_settings_are_refused_before_the_run_directory_exists() {
     assert!(c == 1 && log.contains("ppo.n_envs"), "exit {c}: {log}");
     // `eval --repeats 0` on a real run.
     let mut args = vec!["train", "--demos", "d.npz", "--out", "ok"];
-    args.extend_from_slice(TINY);
+    args.extend_from_slice(&tiny());
     args.extend_from_slice(DISC);
     assert!(imitate(d, &args).0);
     let (c, log) = code(d, &["eval", "ok", "--repeats", "0"]);
@@ -140,7 +108,7 @@ fn the_method_a_setting_names_is_the_method_trained() {
         "g",
         "--no-eval",
     ];
-    args.extend_from_slice(TINY);
+    args.extend_from_slice(&tiny());
     args.extend_from_slice(DISC);
     assert!(imitate(d, &args).0);
     let cfg = std::fs::read_to_string(d.join("g/config.toml")).unwrap();
@@ -159,7 +127,7 @@ fn the_method_a_setting_names_is_the_method_trained() {
         "--out",
         "b",
     ];
-    args.extend_from_slice(TINY);
+    args.extend_from_slice(&tiny());
     assert!(imitate(d, &args).0);
     let m = std::fs::read_to_string(d.join("b/metrics.csv")).unwrap();
     let rows: Vec<&str> = m.lines().collect();
@@ -187,7 +155,7 @@ fn force_replaces_only_what_a_run_wrote_and_reports_never_overwrite() {
     let d = t.path();
     demos(d);
     let mut args = vec!["train", "--demos", "d.npz", "--out", "r"];
-    args.extend_from_slice(TINY);
+    args.extend_from_slice(&tiny());
     args.extend_from_slice(DISC);
     assert!(imitate(d, &args).0);
     assert!(imitate(d, &["eval", "r"]).0);
@@ -249,7 +217,7 @@ fn data_the_methods_cannot_use_is_refused_naming_the_file() {
             "--out",
             "x",
         ];
-        args.extend_from_slice(TINY);
+        args.extend_from_slice(&tiny());
         if algo != "bc" {
             args.extend_from_slice(DISC);
         }
@@ -270,7 +238,7 @@ fn data_the_methods_cannot_use_is_refused_naming_the_file() {
     a.insert("split".into(), imitate::data::npz::Array::i64(split));
     imitate::data::npz::write_npz(&d.join("badsplit.npz"), &a).unwrap();
     let mut args = vec!["train", "--demos", "badsplit.npz", "--out", "y"];
-    args.extend_from_slice(TINY);
+    args.extend_from_slice(&tiny());
     args.extend_from_slice(DISC);
     let (c, log) = code(d, &args);
     assert!(
@@ -279,7 +247,7 @@ fn data_the_methods_cannot_use_is_refused_naming_the_file() {
     );
     // A checkpoint with NaN weights is refused, not evaluated to NMI 0.
     let mut args = vec!["train", "--demos", "d.npz", "--out", "n"];
-    args.extend_from_slice(TINY);
+    args.extend_from_slice(&tiny());
     args.extend_from_slice(DISC);
     assert!(imitate(d, &args).0);
     let p = d.join("n/checkpoints/final.safetensors");

@@ -239,20 +239,7 @@ fn cases() -> Vec<Case> {
 fn every_method_reproduces_its_recorded_run() {
     let t = tempfile::tempdir().unwrap();
     let d = t.path();
-    let (ok, log) = imitate(
-        d,
-        &[
-            "demos",
-            "--per-mode",
-            "600",
-            "--label-fraction",
-            "0.05",
-            "--out",
-            "d.npz",
-            "-q",
-        ],
-    );
-    assert!(ok, "{log}");
+    common::small_demos(d);
     if cfg!(feature = "mujoco") {
         let experts = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experts/reacher6");
         let (ok, log) = imitate(

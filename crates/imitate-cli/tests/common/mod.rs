@@ -19,3 +19,50 @@ pub fn imitate(dir: &Path, args: &[&str]) -> (bool, String) {
         ),
     )
 }
+
+/// `imitate demos` of the 2D task into `DIR/d.npz`: 600 steps per mode, 5% labels.
+#[allow(dead_code)]
+pub fn small_demos(dir: &Path) {
+    let (ok, log) = imitate(
+        dir,
+        &[
+            "demos",
+            "--per-mode",
+            "600",
+            "--label-fraction",
+            "0.05",
+            "--out",
+            "d.npz",
+            "-q",
+        ],
+    );
+    assert!(ok, "{log}");
+}
+
+/// A training budget of two tiny iterations (2D task), evaluation included.
+#[allow(dead_code)]
+pub const TINY: &[&str] = &[
+    "--env-steps",
+    "1920",
+    "--set",
+    "ppo.n_envs=16",
+    "--set",
+    "ppo.n_steps=60",
+    "--set",
+    "ppo.epochs=2",
+    "--set",
+    "eval.steps_per_code=120",
+    "--set",
+    "eval.repeats=1",
+    "--set",
+    "classifier.epochs=1",
+];
+
+/// The discriminator's share of [`TINY`] (adversarial methods only).
+#[allow(dead_code)]
+pub const DISC: &[&str] = &[
+    "--set",
+    "method.disc.updates=2",
+    "--set",
+    "method.disc.batch=64",
+];
