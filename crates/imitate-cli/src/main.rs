@@ -49,7 +49,25 @@ pub enum Command {
     List,
 }
 
+/// Set by `imitate sweep` for its cells: exit when the sweep's end of the
+/// stdin pipe closes, i.e. when the sweep process dies (even by SIGKILL), so
+/// no orphaned cell keeps training beside a restarted sweep. What the cell
+/// wrote stays consistent: every file is written atomically.
+pub const EXIT_WITH_PARENT: &str = "IMITATE_EXIT_WITH_PARENT";
+
 fn main() {
+    if std::env::var_os(EXIT_WITH_PARENT).is_some() {
+        std::thread::spawn(|| {
+            use std::io::Read;
+            let mut buf = [0u8; 64];
+            loop {
+                match std::io::stdin().read(&mut buf) {
+                    Ok(0) | Err(_) => std::process::exit(143),
+                    Ok(_) => {}
+                }
+            }
+        });
+    }
     let cli = Cli::parse();
     let ui = ui::Ui::new(cli.quiet, cli.verbose, cli.no_progress);
     let result = match cli.command {

@@ -5,8 +5,6 @@
 mod common;
 use common::imitate;
 
-use std::os::unix::process::CommandExt;
-
 const SPEC: &str = r#"
 name = "tiny"
 envs = ["trajectory2d"]
@@ -56,7 +54,7 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     // Nothing left to do.
     let (ok, log) = imitate(d, &["sweep", "s.toml", "--dir", "sw"]);
     assert!(ok && log.contains("4 already done, 0 to run"), "{log}");
-    // An interrupted sweep: killed (with its training child) once a cell has a
+    // An interrupted sweep: killed once a cell has a
     // resume point; run again, the cell continues from it and ends as an
     // uninterrupted one.
     let one = SPEC
@@ -72,7 +70,6 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_imitate"))
         .args(["sweep", "one.toml", "--dir", "cut", "-q"])
         .current_dir(d)
-        .process_group(0)
         .spawn()
         .unwrap();
     let point = d.join("cut/trajectory2d/base/gail/s0/checkpoints/resume.safetensors");
@@ -82,13 +79,20 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     }
     std::thread::sleep(std::time::Duration::from_millis(50));
     let interrupted = child.try_wait().unwrap().is_none();
-    // SIGKILL the whole group: the sweep and the cell it is training.
-    std::process::Command::new("kill")
-        .args(["-9", "--", &format!("-{}", child.id())])
-        .status()
-        .unwrap();
+    // SIGKILL the sweep alone: the cell it was training notices and stops too.
+    child.kill().unwrap();
     let _ = child.wait();
     assert!(interrupted, "the sweep finished before it could be killed");
+    let metrics = d.join("cut/trajectory2d/base/gail/s0/metrics.csv");
+    let metrics_len = || std::fs::metadata(&metrics).map_or(0, |m| m.len());
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let len = metrics_len();
+    std::thread::sleep(std::time::Duration::from_millis(600));
+    assert_eq!(
+        len,
+        metrics_len(),
+        "an orphaned cell kept training after the sweep died"
+    );
     let (ok, log) = imitate(d, &["sweep", "one.toml", "--dir", "cut", "--dry-run"]);
     assert!(
         ok && log.contains("resume trajectory2d/base/gail/s0"),

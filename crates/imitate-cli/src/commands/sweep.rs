@@ -115,8 +115,12 @@ fn spawn(args: &[String], log: &Path) -> Result<Child> {
     }
     let f = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
     let exe = std::env::current_exe().context("locating the imitate binary")?;
+    // The child holds the read end of a pipe whose write end lives in the
+    // returned `Child`: it exits when this process dies (see `main`).
     Command::new(exe)
         .args(args)
+        .env(crate::EXIT_WITH_PARENT, "1")
+        .stdin(Stdio::piped())
         .stdout(Stdio::null())
         .stderr(f)
         .spawn()
@@ -176,7 +180,11 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
             c.demos.file_stem().unwrap_or_default().to_string_lossy()
         ));
         ui.info(format!("building {} ({})", c.demos.display(), c.env));
-        let ok = spawn(&demo_args(c), &log)?.wait()?.success();
+        let mut child = spawn(&demo_args(c), &log)?;
+        // `wait` would close the child's stdin first, which tells it we died.
+        let pipe = child.stdin.take();
+        let ok = child.wait()?.success();
+        drop(pipe);
         if !ok {
             bad_demos.insert(c.demos.clone(), tail(&log));
         }
