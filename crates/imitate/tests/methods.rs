@@ -43,6 +43,7 @@ fn tiny(algo: &str, seed: u64) -> TrainConfig {
         repeats: 1,
         every_env_steps: 0,
         sample_eps: false,
+        ..Default::default()
     };
     c
 }
@@ -136,6 +137,7 @@ fn checkpoints_restore_the_same_policy() {
         repeats: 1,
         every_env_steps: 0,
         sample_eps: false,
+        ..Default::default()
     };
     let r1 = evaluate(
         &make_env,

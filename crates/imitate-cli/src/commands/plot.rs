@@ -287,6 +287,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         repeats: 1,
         every_env_steps: 0,
         sample_eps: true,
+        ..Default::default()
     };
     let mut kept = EvalRollouts::default();
     evaluate(

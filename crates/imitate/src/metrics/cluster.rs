@@ -37,6 +37,26 @@ pub fn ent(counts: &[Vec<f64>]) -> f64 {
     0.5 * (mean(&rows) + mean(&cols)) + 0.0
 }
 
+/// ENT as the paper reports it (the authors' evaluation): `1e-10` is added to
+/// every cell, then the entropies of all K rows and all K columns are
+/// averaged, so a mode no code produced counts as a uniform column (entropy
+/// `ln K`), which a collapsed policy pays for.
+pub fn ent_paper(counts: &[Vec<f64>]) -> f64 {
+    let k = counts.len();
+    let ncol = counts.first().map_or(0, |r| r.len());
+    let smooth = |v: Vec<f64>| -> f64 {
+        entropy(&v.into_iter().map(|x| x + 1e-10).collect::<Vec<_>>()).unwrap_or(0.0)
+    };
+    let rows = counts.iter().map(|r| smooth(r.clone()));
+    let cols = (0..ncol).map(|y| smooth((0..k).map(|j| counts[j][y]).collect()));
+    let all: Vec<f64> = rows.chain(cols).collect();
+    if all.is_empty() {
+        0.0
+    } else {
+        all.iter().sum::<f64>() / all.len() as f64 + 0.0
+    }
+}
+
 /// NMI between codes and classified modes, normalised by the arithmetic mean of
 /// the two entropies (scikit-learn's default). Two single-cluster labelings
 /// count as identical (1.0), as in scikit-learn.
@@ -71,6 +91,24 @@ pub fn nmi(counts: &[Vec<f64>]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paper_ent_charges_modes_never_produced() {
+        // K = 6, codes covering 3 modes perfectly (pairs of codes share a mode).
+        let mut m = vec![vec![0.0; 6]; 6];
+        for (j, row) in m.iter_mut().enumerate() {
+            row[j / 2] = 1000.0;
+        }
+        let (lnk, ln2) = ((6.0f64).ln(), (2.0f64).ln());
+        // rows: 0 each; produced columns: ln 2 each (3 of them); empty ones: ln 6 (3 of them)
+        let want = (3.0 * ln2 + 3.0 * lnk) / 12.0;
+        assert!((ent_paper(&m) - want).abs() < 1e-6, "{} vs {want}", ent_paper(&m));
+        // the pooled ENT leaves the empty columns out
+        assert!((ent(&m) - 0.5 * ln2).abs() < 1e-9);
+        // a perfect diagonal scores (almost) 0 either way
+        let d: Vec<Vec<f64>> = (0..4).map(|j| (0..4).map(|y| if j == y { 50.0 } else { 0.0 }).collect()).collect();
+        assert!(ent_paper(&d) < 1e-8);
+    }
 
     #[test]
     fn perfect_disentanglement() {

@@ -6,12 +6,27 @@
 use serde::{Deserialize, Serialize};
 
 use super::classifier::{features, BehaviourClassifier};
-use super::cluster::{ent, nmi};
+use super::cluster::{ent, ent_paper, nmi};
 use crate::env::{Env, VecEnv};
 use crate::error::Result;
 use crate::rl::LatentSpace;
 use crate::rl::{GaussianPolicy, LatentSource, Rollout};
 use crate::rng::{child_seed, seeded};
+
+/// How NMI and ENT are computed from the evaluation's count matrices.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MetricProtocol {
+    /// The paper's (the authors' evaluation): per repeat, NMI and ENT of that
+    /// repeat's counts (ENT over all K rows and columns, with 1e-10 per
+    /// cell: [`ent_paper`]), then both averaged over the repeats.
+    #[default]
+    Paper,
+    /// Counts pooled over the repeats, one NMI; ENT the mean of the average
+    /// row entropy and the average entropy of the *non-empty* columns
+    /// ([`ent`]): the results published here before 2026-12-14 used it.
+    Pooled,
+}
 
 /// How much to roll out per evaluation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -19,7 +34,7 @@ use crate::rng::{child_seed, seeded};
 pub struct EvalConfig {
     /// Env steps per code and repeat (rounded up to whole episodes of the env's length).
     pub steps_per_code: usize,
-    /// Independent repeats whose count matrices are summed.
+    /// Independent repeats (the paper's 20); see `protocol` for how they combine.
     pub repeats: usize,
     /// Evaluate every this many env steps during training (0: only at the end).
     pub every_env_steps: usize,
@@ -27,15 +42,18 @@ pub struct EvalConfig {
     /// Off (default): ε = 0, its mean, so that — like the actions — the
     /// evaluation is deterministic for each code.
     pub sample_eps: bool,
+    /// How NMI and ENT are computed.
+    pub protocol: MetricProtocol,
 }
 
 impl Default for EvalConfig {
     fn default() -> Self {
         EvalConfig {
             steps_per_code: 1000,
-            repeats: 5,
+            repeats: 20,
             every_env_steps: 200_000,
             sample_eps: false,
+            protocol: MetricProtocol::Paper,
         }
     }
 }
@@ -168,8 +186,10 @@ pub fn evaluate(
     let k = spec.num_modes;
     let n_envs = cfg.steps_per_code.div_ceil(spec.max_steps).max(1);
     let mut counts = vec![vec![0.0; classifier.num_modes()]; k];
+    let mut per_repeat = Vec::new();
     let mut returns = vec![Vec::new(); k];
     for rep in 0..cfg.repeats.max(1) {
+        let mut rep_counts = vec![vec![0.0; classifier.num_modes()]; k];
         for j in 0..k {
             let envs = (0..n_envs)
                 .map(|_| make_env())
@@ -192,6 +212,7 @@ pub fn evaluate(
             let pred = classifier.predict(&x);
             for &y in &pred {
                 counts[j][y] += 1.0;
+                rep_counts[j][y] += 1.0;
             }
             returns[j].extend(ro.episodes.iter().map(|e| e.eval_return as f64));
             if rep == 0 {
@@ -201,6 +222,7 @@ pub fn evaluate(
                 }
             }
         }
+        per_repeat.push(rep_counts);
     }
     let per_mode: Vec<f64> = returns
         .iter()
@@ -212,9 +234,16 @@ pub fn evaluate(
             }
         })
         .collect();
+    let mean = |f: fn(&[Vec<f64>]) -> f64| {
+        per_repeat.iter().map(|c| f(c)).sum::<f64>() / per_repeat.len() as f64
+    };
+    let (nmi_v, ent_v) = match cfg.protocol {
+        MetricProtocol::Paper => (mean(nmi), mean(ent_paper)),
+        MetricProtocol::Pooled => (nmi(&counts), ent(&counts)),
+    };
     Ok(EvalResult {
-        nmi: nmi(&counts),
-        ent: ent(&counts),
+        nmi: nmi_v,
+        ent: ent_v,
         task_reward: per_mode.iter().sum::<f64>() / k as f64,
         task_reward_per_mode: per_mode,
         counts,

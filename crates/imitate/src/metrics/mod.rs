@@ -7,5 +7,5 @@ pub mod cluster;
 pub mod eval;
 
 pub use classifier::{BehaviourClassifier, ClassifierConfig};
-pub use cluster::{ent, nmi};
-pub use eval::{evaluate, EvalConfig, EvalResult, EvalRollouts};
+pub use cluster::{ent, ent_paper, nmi};
+pub use eval::{evaluate, EvalConfig, EvalResult, EvalRollouts, MetricProtocol};
