@@ -237,7 +237,28 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
                 break;
             };
             let c = &cells[i];
-            let child = spawn(&train_args(c), &log_of(&c.id()))?;
+            let child = match spawn(&train_args(c), &log_of(&c.id())) {
+                Ok(child) => child,
+                // Not starting is a failed attempt of this cell, not the end of the sweep.
+                Err(e) if attempts < a.retries => {
+                    ui.info(format!("{}: {e:#}; retrying", c.id()));
+                    pending.push((i, attempts + 1));
+                    std::thread::sleep(Duration::from_millis(500));
+                    continue;
+                }
+                Err(e) => {
+                    let error = Some(format!("{e:#}"));
+                    let st = CellStatus {
+                        status: "failed",
+                        attempts: attempts + 1,
+                        seconds: 0.0,
+                        error,
+                    };
+                    status.insert(c.id(), st);
+                    write_status(&dir, &spec.name, &status)?;
+                    continue;
+                }
+            };
             status.insert(
                 c.id(),
                 CellStatus {

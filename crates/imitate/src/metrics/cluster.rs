@@ -102,11 +102,17 @@ mod tests {
         let (lnk, ln2) = ((6.0f64).ln(), (2.0f64).ln());
         // rows: 0 each; produced columns: ln 2 each (3 of them); empty ones: ln 6 (3 of them)
         let want = (3.0 * ln2 + 3.0 * lnk) / 12.0;
-        assert!((ent_paper(&m) - want).abs() < 1e-6, "{} vs {want}", ent_paper(&m));
+        assert!(
+            (ent_paper(&m) - want).abs() < 1e-6,
+            "{} vs {want}",
+            ent_paper(&m)
+        );
         // the pooled ENT leaves the empty columns out
         assert!((ent(&m) - 0.5 * ln2).abs() < 1e-9);
         // a perfect diagonal scores (almost) 0 either way
-        let d: Vec<Vec<f64>> = (0..4).map(|j| (0..4).map(|y| if j == y { 50.0 } else { 0.0 }).collect()).collect();
+        let d: Vec<Vec<f64>> = (0..4)
+            .map(|j| (0..4).map(|y| if j == y { 50.0 } else { 0.0 }).collect())
+            .collect();
         assert!(ent_paper(&d) < 1e-8);
     }
 
