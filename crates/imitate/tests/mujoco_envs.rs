@@ -145,3 +145,39 @@ fn threads_give_the_same_rollout_as_one() {
     };
     assert_eq!(run(1), run(2));
 }
+
+#[test]
+fn policy_evaluation_reports_survival_speed_and_drift() {
+    use imitate::rl::expert::evaluate_policy_noisy;
+    use imitate::rl::{GaussianPolicy, PolicyConfig};
+    let mut env = make_boxed("walker2d", None).unwrap();
+    let spec = env.spec().clone();
+    let mut p = GaussianPolicy::new(
+        spec.obs_dim,
+        spec.act_dim,
+        &PolicyConfig::default(),
+        &mut imitate::rng::seeded(3),
+    )
+    .unwrap();
+    // An untrained policy with the demonstrations' noise falls quickly.
+    let ev = evaluate_policy_noisy(env.as_mut(), &mut p, None, 0, 5, 1, 0.1);
+    assert!(ev.survival < 1.0 && ev.len < 1000.0, "{ev:?}");
+    let (vx, drift) = (ev.mean_vx.unwrap(), ev.x_drift.unwrap());
+    assert!(
+        vx.is_finite() && drift.is_finite() && drift >= 0.0,
+        "{ev:?}"
+    );
+    // The 2D task has no physical time: no speed, every episode to the time limit.
+    let mut e2 = imitate::env::make("trajectory2d", None).unwrap();
+    let s2 = e2.spec().clone();
+    let mut p2 = GaussianPolicy::new(
+        s2.obs_dim,
+        s2.act_dim,
+        &PolicyConfig::default(),
+        &mut imitate::rng::seeded(3),
+    )
+    .unwrap();
+    let ev2 = evaluate_policy_noisy(e2.as_mut(), &mut p2, None, 0, 2, 1, 0.0);
+    assert_eq!(ev2.survival, 1.0);
+    assert!(ev2.mean_vx.is_none());
+}

@@ -63,17 +63,38 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .clone()
         .unwrap_or_else(|| imitate::rl::expert::default_expert_dir(&a.env.env));
     if a.eval_only {
-        let mut env = make()?;
-        let ev = imitate::rl::expert::evaluate_stored(&dir, env.as_mut(), a.mode, 20, a.seed)?;
-        ui.info(format!(
-            "{} mode {} ({}): return {:.2} over {:.0} steps{} (deterministic, 20 episodes)",
-            a.env.env,
-            a.mode,
-            dir.display(),
-            ev.ret,
-            ev.len,
-            describe(ev.goal_distance, ev.position)
-        ));
+        // Deterministic, and as the demonstrations act (with their noise).
+        for (what, noise) in [
+            ("deterministic", 0.0),
+            (
+                "with the demonstration noise",
+                imitate::rl::expert::EXPERT_NOISE,
+            ),
+        ] {
+            let mut env = make()?;
+            let ev = imitate::rl::expert::evaluate_stored(
+                &dir,
+                env.as_mut(),
+                a.mode,
+                20,
+                a.seed,
+                noise,
+            )?;
+            ui.info(format!(
+                "{} mode {} ({}), {what}, 20 episodes: return {:.2} over {:.0} steps, {:.0}% reach the time limit{}{}",
+                a.env.env,
+                a.mode,
+                dir.display(),
+                ev.ret,
+                ev.len,
+                100.0 * ev.survival,
+                ev.mean_vx
+                    .zip(ev.x_drift)
+                    .map(|(v, d)| format!(", mean v_x {v:.2} m/s, |x drift| {d:.2} m"))
+                    .unwrap_or_default(),
+                describe(ev.goal_distance, ev.position)
+            ));
+        }
         return Ok(());
     }
     let iters = cfg.total_env_steps.div_ceil(cfg.ppo.batch_size()).max(1);

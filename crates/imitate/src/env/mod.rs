@@ -78,6 +78,11 @@ pub trait Env: Send {
     fn goal_distance(&self) -> Option<f64> {
         None
     }
+    /// Seconds of simulated time per step, for envs with physical time
+    /// (velocities in m/s are displacement / (steps · dt)).
+    fn dt(&self) -> Option<f64> {
+        None
+    }
     /// The running episode's full state, for a checkpoint from which a run
     /// continues bit for bit (`None`: this env cannot be checkpointed).
     fn state(&self) -> Option<serde_json::Value> {

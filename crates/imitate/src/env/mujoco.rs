@@ -389,6 +389,10 @@ impl Env for MultiGoalEnv {
         self.goal_dist()
     }
 
+    fn dt(&self) -> Option<f64> {
+        Some(self.gym.sim.dt())
+    }
+
     fn state(&self) -> Option<serde_json::Value> {
         let s = self.gym.sim.save_state();
         Some(serde_json::json!({

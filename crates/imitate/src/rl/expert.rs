@@ -127,6 +127,13 @@ pub struct PolicyEval {
     pub goal_distance: Option<f64>,
     /// Final position, where the env has one.
     pub position: Option<[f64; 2]>,
+    /// Fraction of episodes that ran to the time limit (none ended by a fall).
+    pub survival: f64,
+    /// Mean over episodes of the x displacement per second (m/s), where the
+    /// env has a position and physical time (locomotion: forward speed).
+    pub mean_vx: Option<f64>,
+    /// Mean over episodes of |x at the end − x at the start| (balance: drift).
+    pub x_drift: Option<f64>,
 }
 
 /// Deterministic evaluation of a policy in `mode` (its inputs normalised by
@@ -139,6 +146,21 @@ pub fn evaluate_policy(
     episodes: usize,
     seed: u64,
 ) -> PolicyEval {
+    evaluate_policy_noisy(env, policy, norm, mode, episodes, seed, 0.0)
+}
+
+/// [`evaluate_policy`] acting as the demonstrations do when `noise > 0`:
+/// `clip(tanh(mean) + N(0, noise²), ±1)`, the authors' expert noise
+/// ([`EXPERT_NOISE`]), so that what the imitator will see is measured.
+pub fn evaluate_policy_noisy(
+    env: &mut dyn Env,
+    policy: &mut GaussianPolicy,
+    norm: Option<&ObsNormalizer>,
+    mode: usize,
+    episodes: usize,
+    seed: u64,
+    noise: f32,
+) -> PolicyEval {
     let spec = env.spec().clone();
     let mut obs = vec![0.0; spec.obs_dim];
     let mut next = vec![0.0; spec.obs_dim];
@@ -147,21 +169,43 @@ pub fn evaluate_policy(
     let mut rng = seeded(seed);
     let (mut ret, mut len, mut dist, mut have_dist) = (0.0, 0.0, 0.0, true);
     let mut pos = Some([0.0f64; 2]);
+    let (mut survived, mut vx, mut drift, mut moving) = (0usize, 0.0, 0.0, env.dt().is_some());
+    let mut cache = crate::nn::MlpCache::default();
     for e in 0..episodes {
         env.reset(child_seed(seed, e as u64), Some(mode), &mut obs);
-        loop {
+        let x0 = env.position().map(|p| f64::from(p[0]));
+        let mut steps = 0usize;
+        let last = loop {
             x.copy_from_slice(&obs);
             if let Some(n) = norm {
                 n.apply(&mut x);
             }
-            policy.act(&x, 1, true, &mut rng, &mut u, &mut a, &mut lp);
+            if noise > 0.0 {
+                // [1, obs] -> [1, act], then the demonstrations' noise
+                let mean = policy.net.forward(&x, 1, &mut cache);
+                for (a, m) in a.iter_mut().zip(mean) {
+                    *a = (crate::nn::fast_tanh(*m) + noise * normal(&mut rng)).clamp(-1.0, 1.0);
+                }
+            } else {
+                policy.act(&x, 1, true, &mut rng, &mut u, &mut a, &mut lp);
+            }
             let r = env.step(&a, &mut next);
             ret += f64::from(r.eval_reward);
             len += 1.0;
+            steps += 1;
             std::mem::swap(&mut obs, &mut next);
             if r.done() {
-                break;
+                break r;
             }
+        };
+        survived += (!last.terminated && steps >= spec.max_steps) as usize;
+        match (x0, env.position(), env.dt()) {
+            (Some(x0), Some(p), Some(dt)) => {
+                let dx = f64::from(p[0]) - x0;
+                vx += dx / (steps as f64 * dt);
+                drift += dx.abs();
+            }
+            _ => moving = false,
         }
         match env.goal_distance() {
             Some(d) => dist += d,
@@ -178,6 +222,9 @@ pub fn evaluate_policy(
         len: len / n,
         goal_distance: have_dist.then_some(dist / n),
         position: pos.map(|p| [p[0] / n, p[1] / n]),
+        survival: survived as f64 / n,
+        mean_vx: moving.then_some(vx / n),
+        x_drift: moving.then_some(drift / n),
     }
 }
 
@@ -384,22 +431,25 @@ pub fn read_record(dir: &Path, mode: usize) -> Result<ExpertRecord> {
 
 /// Re-evaluates the stored expert of `mode` (deterministic, `episodes`
 /// episodes), refusing an expert of another env.
+/// `noise > 0`: acting with the demonstrations' noise (see [`evaluate_policy_noisy`]).
 pub fn evaluate_stored(
     dir: &Path,
     env: &mut dyn Env,
     mode: usize,
     episodes: usize,
     seed: u64,
+    noise: f32,
 ) -> Result<PolicyEval> {
     let spec = env.spec().clone();
     let (mut p, norm) = load_policy(dir, &spec, mode)?;
-    Ok(evaluate_policy(
+    Ok(evaluate_policy_noisy(
         env,
         &mut p,
         norm.as_ref(),
         mode,
         episodes,
         seed,
+        noise,
     ))
 }
 
@@ -565,7 +615,7 @@ mod tests {
         let back = read_record(dir.path(), 0).unwrap();
         assert_eq!(back.obs_norm, rec.obs_norm);
         let mut env = mk().unwrap();
-        let ev = evaluate_stored(dir.path(), env.as_mut(), 0, 1, 77).unwrap();
+        let ev = evaluate_stored(dir.path(), env.as_mut(), 0, 1, 77, 0.0).unwrap();
         assert_eq!(
             ev.ret, rec.eval_return,
             "same normalised inputs, same deterministic return"

@@ -112,6 +112,9 @@ impl Env for NormalizedEnv {
     fn goal_distance(&self) -> Option<f64> {
         self.inner.goal_distance()
     }
+    fn dt(&self) -> Option<f64> {
+        self.inner.dt()
+    }
     /// The inner env's state; the shared statistics are saved by their owner.
     fn state(&self) -> Option<serde_json::Value> {
         self.inner.state()
