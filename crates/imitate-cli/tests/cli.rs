@@ -67,6 +67,10 @@ fn demos_train_eval_round_trip() {
     for (&c, &p) in code.iter().zip(&pred) {
         counts[c as usize][p as usize] += 1.0;
     }
+    // Episode lengths per mode sit beside the metrics (the 2D task never ends early).
+    let lens: Vec<f64> = serde_json::from_value(eval["episode_len_per_mode"].clone()).unwrap();
+    assert_eq!(lens.len(), 4);
+    assert!(lens.iter().all(|&l| l > 0.0), "{lens:?}");
     let saved: Vec<Vec<f64>> = serde_json::from_value(eval["counts"].clone()).unwrap();
     assert_eq!(counts, saved);
     let nmi = imitate::metrics::nmi(&counts);

@@ -64,15 +64,12 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     imitate::files::write_atomic(&json, serde_json::to_string_pretty(&res)?.as_bytes())?;
     kept.save(&export, &spec.id)?;
     ui.info(format!(
-        "{}: NMI {:.3}  ENT {:.3}  task reward {:.2} (per mode {:?}) in {:.1}s",
+        "{}: NMI {:.3}  ENT {:.3}  task reward {:.2} ({}) in {:.1}s",
         a.run_dir.display(),
         res.nmi,
         res.ent,
         res.task_reward,
-        res.task_reward_per_mode
-            .iter()
-            .map(|x| (x * 100.0).round() / 100.0)
-            .collect::<Vec<_>>(),
+        super::per_mode(&res),
         t.elapsed().as_secs_f64()
     ));
     ui.info(format!(

@@ -43,6 +43,16 @@ pub fn train_classifier(
     Ok(c)
 }
 
+/// Per-mode task reward and episode length of an evaluation, rounded, for messages.
+pub fn per_mode(e: &imitate::metrics::EvalResult) -> String {
+    let r = |v: &[f64], d: f64| v.iter().map(|x| (x * d).round() / d).collect::<Vec<_>>();
+    format!(
+        "per mode: task reward {:?}, episode length {:?}",
+        r(&e.task_reward_per_mode, 100.0),
+        r(&e.episode_len_per_mode, 10.0)
+    )
+}
+
 /// Parses `key=value` env parameters into a JSON table (values as JSON, else strings).
 pub fn env_params(kv: &[String]) -> Result<serde_json::Map<String, serde_json::Value>> {
     let mut m = serde_json::Map::new();

@@ -66,7 +66,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         a.runs.len()
     );
     md.push_str(
-        "| env | method | seeds | NMI ↑ | ENT ↓ | task reward ↑ | p(c) at the end (seed mean) | env steps | wall s | env steps/s |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| env | method | seeds | NMI ↑ | ENT ↓ | task reward ↑ | episode length per mode (seed mean) | p(c) at the end (seed mean) | env steps | wall s | env steps/s |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for ((env, algo), ss) in &by {
         let ev: Vec<_> = ss.iter().filter_map(|s| s.eval.as_ref()).collect();
@@ -87,8 +87,24 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
             })
             .collect::<Vec<_>>()
             .join(", ");
+        // Episode length per mode, averaged over seeds: a falling policy shows here.
+        let nm = ev
+            .iter()
+            .map(|e| e.episode_len_per_mode.len())
+            .max()
+            .unwrap_or(0);
+        let lens = (0..nm)
+            .map(|j| {
+                let v: Vec<f64> = ev
+                    .iter()
+                    .filter_map(|e| e.episode_len_per_mode.get(j).copied())
+                    .collect();
+                format!("{:.0}", v.iter().sum::<f64>() / v.len().max(1) as f64)
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
         md.push_str(&format!(
-            "| {env} | {algo} | {} | {} | {} | {} | [{prior}] | {} | {} | {} |\n",
+            "| {env} | {algo} | {} | {} | {} | {} | [{lens}] | [{prior}] | {} | {} | {} |\n",
             ss.len(),
             col(&|e| e.nmi),
             col(&|e| e.ent),

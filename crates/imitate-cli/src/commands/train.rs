@@ -276,15 +276,18 @@ fn fit(
     pb.finish_and_clear();
     match &summary.eval {
         Some(e) => ui.info(format!(
-            "done in {:.1}s ({:.0} env steps/s): NMI {:.3}  ENT {:.3}  task reward {:.2}  per mode {:?}",
+            "done in {:.1}s ({:.0} env steps/s): NMI {:.3}  ENT {:.3}  task reward {:.2}  ({})",
             summary.wall_s,
             summary.env_steps_per_s,
             e.nmi,
             e.ent,
             e.task_reward,
-            e.task_reward_per_mode.iter().map(|x| (x * 100.0).round() / 100.0).collect::<Vec<_>>()
+            super::per_mode(e)
         )),
-        None => ui.info(format!("done in {:.1}s ({:.0} env steps/s)", summary.wall_s, summary.env_steps_per_s)),
+        None => ui.info(format!(
+            "done in {:.1}s ({:.0} env steps/s)",
+            summary.wall_s, summary.env_steps_per_s
+        )),
     }
     ui.info(format!("run directory: {}", out.display()));
     Ok(())

@@ -77,6 +77,10 @@ pub struct EvalResult {
     pub task_reward: f64,
     /// Per-mode mean episode return (code j run in mode j).
     pub task_reward_per_mode: Vec<f64>,
+    /// Per-mode mean length of the finished episodes: a code whose episodes
+    /// end early (a fall) can still score well on NMI, so look at this too.
+    #[serde(default)]
+    pub episode_len_per_mode: Vec<f64>,
     /// `counts[j][y]`: steps of code `j` classified as mode `y`.
     pub counts: Vec<Vec<f64>>,
 }
@@ -188,6 +192,7 @@ pub fn evaluate(
     let mut counts = vec![vec![0.0; classifier.num_modes()]; k];
     let mut per_repeat = Vec::new();
     let mut returns = vec![Vec::new(); k];
+    let mut lengths: Vec<Vec<f64>> = vec![Vec::new(); k];
     for rep in 0..cfg.repeats.max(1) {
         let mut rep_counts = vec![vec![0.0; classifier.num_modes()]; k];
         for j in 0..k {
@@ -215,6 +220,7 @@ pub fn evaluate(
                 rep_counts[j][y] += 1.0;
             }
             returns[j].extend(ro.episodes.iter().map(|e| e.eval_return as f64));
+            lengths[j].extend(ro.episodes.iter().map(|e| e.len as f64));
             if rep == 0 {
                 if let Some(kp) = keep.as_deref_mut() {
                     kp.per_code.push(ro);
@@ -224,16 +230,15 @@ pub fn evaluate(
         }
         per_repeat.push(rep_counts);
     }
-    let per_mode: Vec<f64> = returns
-        .iter()
-        .map(|r| {
-            if r.is_empty() {
-                f64::NAN
-            } else {
-                r.iter().sum::<f64>() / r.len() as f64
-            }
-        })
-        .collect();
+    let mean_or_nan = |v: &Vec<f64>| {
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let episode_len_per_mode: Vec<f64> = lengths.iter().map(mean_or_nan).collect();
+    let per_mode: Vec<f64> = returns.iter().map(mean_or_nan).collect();
     let mean = |f: fn(&[Vec<f64>]) -> f64| {
         per_repeat.iter().map(|c| f(c)).sum::<f64>() / per_repeat.len() as f64
     };
@@ -246,6 +251,7 @@ pub fn evaluate(
         ent: ent_v,
         task_reward: per_mode.iter().sum::<f64>() / k as f64,
         task_reward_per_mode: per_mode,
+        episode_len_per_mode,
         counts,
     })
 }
