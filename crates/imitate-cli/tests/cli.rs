@@ -191,6 +191,11 @@ fn mujoco_experts_demos_and_training() {
     args.extend_from_slice(&env);
     let (ok, out) = imitate(d, &args);
     assert!(ok, "{out}");
+    // Per mode, how the demonstrated episodes went.
+    assert!(
+        out.contains("mode 1:") && out.contains("final goal distance"),
+        "{out}"
+    );
     let mut args = vec![
         "train",
         "--algo",

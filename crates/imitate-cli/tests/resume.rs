@@ -230,18 +230,29 @@ fn a_killed_expert_training_resumes_to_the_same_expert() {
     assert!(ok, "{log}");
     let whole = t0.elapsed();
     let mut kills = 0;
-    for (i, frac) in [0.3, 0.25, 0.3].iter().enumerate() {
-        let mut a = args("cut");
-        if i > 0 && d.join("cut/mode-1.resume.safetensors").exists() {
-            a = vec!["expert", "--mode", "1", "--out", "cut", "--resume", "-q"];
+    let point = d.join("cut/mode-1.resume.safetensors");
+    let resume = vec!["expert", "--mode", "1", "--out", "cut", "--resume", "-q"];
+    for frac in [0.3, 0.25, 0.3, 0.25, 0.3] {
+        if d.join("cut/mode-1.safetensors").exists() {
+            break;
         }
-        kills += kill_after(d, &a, whole.mul_f64(*frac)) as usize;
+        let a = if point.exists() {
+            resume.clone()
+        } else {
+            args("cut")
+        };
+        kills += kill_after(d, &a, whole.mul_f64(frac)) as usize;
     }
-    let (ok, log) = imitate(
-        d,
-        &["expert", "--mode", "1", "--out", "cut", "--resume", "-q"],
-    );
-    assert!(ok, "{log}");
+    // Finish from the last resume point (or from scratch if none was written).
+    if !d.join("cut/mode-1.safetensors").exists() {
+        let a = if point.exists() {
+            resume.clone()
+        } else {
+            args("cut")
+        };
+        let (ok, log) = imitate(d, &a);
+        assert!(ok, "{log}");
+    }
     eprintln!("expert: {kills} kills; uninterrupted {whole:?}");
     assert!(kills >= 2, "only {kills} kills hit a running process");
     let w = |p: &str| imitate::nn::TensorStore::load(&d.join(p)).unwrap().tensors;

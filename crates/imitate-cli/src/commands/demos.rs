@@ -76,6 +76,25 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         set.counts(Split::Labeled),
         set.counts(Split::HeldBack),
     ));
+    // What the imitator will see: how the experts' demonstrated episodes went, per mode.
+    if let Some(per_mode) = set.info["expert_episodes_per_mode"].as_array() {
+        for (m, e) in per_mode.iter().enumerate() {
+            let opt = |k: &str, unit: &str, label: &str| {
+                e[k].as_f64()
+                    .map(|v| format!(", {label} {v:.3}{unit}"))
+                    .unwrap_or_default()
+            };
+            ui.info(format!(
+                "mode {m}: {} finished episodes, {:.0}% reach the time limit, mean length {:.0}{}{}{}",
+                e["episodes"],
+                100.0 * e["survival"].as_f64().unwrap_or(f64::NAN),
+                e["mean_len"].as_f64().unwrap_or(f64::NAN),
+                opt("mean_vx", " m/s", "mean v_x"),
+                opt("mean_drift", " m", "|x drift|"),
+                opt("mean_goal_distance", "", "final goal distance"),
+            ));
+        }
+    }
     if a.classifier {
         super::train_classifier(&set, &Default::default(), ui)?;
     }

@@ -78,6 +78,38 @@ pub fn imbalance_factors(k: usize, ratio: f64) -> Vec<f64> {
     out
 }
 
+/// One finished expert episode, as the demonstrations show it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExpertEpisode {
+    /// Steps.
+    pub len: usize,
+    /// Ran to the time limit without a terminal state (no fall).
+    pub survived: bool,
+    /// x displacement per second (envs with a position and physical time).
+    pub vx: Option<f64>,
+    /// |x at the end − x at the start|.
+    pub drift: Option<f64>,
+    /// Final distance to the mode's goal (envs with goals).
+    pub goal_distance: Option<f64>,
+}
+
+/// Per-mode summary of [`ExpertEpisode`]s (what `imitate demos` prints).
+pub fn summarize_episodes(eps: &[ExpertEpisode]) -> serde_json::Value {
+    let n = eps.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&ExpertEpisode) -> Option<f64>| -> Option<f64> {
+        let v: Vec<f64> = eps.iter().filter_map(f).collect();
+        (!v.is_empty() && v.len() == eps.len()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    };
+    serde_json::json!({
+        "episodes": eps.len(),
+        "survival": eps.iter().filter(|e| e.survived).count() as f64 / n,
+        "mean_len": eps.iter().map(|e| e.len as f64).sum::<f64>() / n,
+        "mean_vx": mean(&|e| e.vx),
+        "mean_drift": mean(&|e| e.drift),
+        "mean_goal_distance": mean(&|e| e.goal_distance),
+    })
+}
+
 /// Runs `expert` in `mode` until exactly `rows` transitions are collected
 /// (the last episode may be cut). Episode ids start at `first_episode`.
 pub fn collect_expert(
@@ -88,6 +120,28 @@ pub fn collect_expert(
     seed: u64,
     first_episode: i64,
 ) -> Transitions {
+    collect_expert_logged(
+        env,
+        expert,
+        mode,
+        rows,
+        seed,
+        first_episode,
+        &mut Vec::new(),
+    )
+}
+
+/// [`collect_expert`], adding every episode that finished (not the one cut
+/// by `rows`) to `log`.
+pub fn collect_expert_logged(
+    env: &mut dyn Env,
+    expert: &mut dyn Expert,
+    mode: usize,
+    rows: usize,
+    seed: u64,
+    first_episode: i64,
+    log: &mut Vec<ExpertEpisode>,
+) -> Transitions {
     let spec = env.spec().clone();
     let mut out = Transitions::new(spec.obs_dim, spec.act_dim);
     let mut rng = seeded(seed);
@@ -97,6 +151,8 @@ pub fn collect_expert(
     let mut ep = first_episode;
     while out.len() < rows {
         env.reset(child_seed(seed, ep as u64), Some(mode), &mut obs);
+        let x0 = env.position().map(|p| f64::from(p[0]));
+        let mut steps = 0usize;
         loop {
             expert.act(&obs, mode, &mut rng, &mut act);
             act.iter_mut().for_each(|a| *a = a.clamp(-1.0, 1.0));
@@ -112,6 +168,17 @@ pub fn collect_expert(
                 Split::HeldBack,
             );
             std::mem::swap(&mut obs, &mut next);
+            steps += 1;
+            if r.done() {
+                let dx = x0.zip(env.position()).map(|(x0, p)| f64::from(p[0]) - x0);
+                log.push(ExpertEpisode {
+                    len: steps,
+                    survived: !r.terminated,
+                    vx: dx.zip(env.dt()).map(|(dx, dt)| dx / (steps as f64 * dt)),
+                    drift: dx.zip(env.dt()).map(|(dx, _)| dx.abs()),
+                    goal_distance: env.goal_distance(),
+                });
+            }
             if r.done() || out.len() >= rows {
                 break;
             }
@@ -136,9 +203,20 @@ pub fn build_demo_set(
     let mut data = Transitions::new(spec.obs_dim, spec.act_dim);
     let mut next_episode = 0i64;
     let mut kept = Vec::new();
+    let mut episodes = Vec::new();
     for mode in 0..k {
         let seed = child_seed(cfg.seed, mode as u64);
-        let mut pool = collect_expert(env, expert, mode, cfg.per_mode, seed, next_episode);
+        let mut log = Vec::new();
+        let mut pool = collect_expert_logged(
+            env,
+            expert,
+            mode,
+            cfg.per_mode,
+            seed,
+            next_episode,
+            &mut log,
+        );
+        episodes.push(summarize_episodes(&log));
         next_episode = pool.episode.last().map_or(next_episode, |e| e + 1);
         let keep = ((factors[mode] * cfg.per_mode as f64).round() as usize).max(1);
         kept.push(keep);
@@ -168,6 +246,7 @@ pub fn build_demo_set(
         "imbalance_factors": factors,
         "unlabeled_per_mode": kept,
         "labeled_per_mode": n_labeled,
+        "expert_episodes_per_mode": episodes,
     });
     Ok(DemoSet {
         env_id: spec.id.clone(),
