@@ -51,17 +51,20 @@ fn eval_due(last: bool, every: usize, env_steps: usize, per_iteration: usize) ->
     last || (every > 0 && env_steps / every > env_steps.saturating_sub(per_iteration) / every)
 }
 
+/// Errors unless `demos` were made for the env of `spec`, naming their file.
+fn check_env(demos: &DemoSet, spec: &crate::env::EnvSpec) -> Result<()> {
+    let path = demos.source.as_deref();
+    demos.check_env(
+        path.unwrap_or(std::path::Path::new("<demonstrations>")),
+        spec,
+    )
+}
+
 /// Checks, without training, that `demos` can serve `cfg` on the env of
 /// `spec`: made for that env, with the rows and labels the method needs. Run
 /// it before writing anything.
 pub fn check_data(cfg: &TrainConfig, demos: &DemoSet, spec: &crate::env::EnvSpec) -> Result<()> {
-    demos.check_env(
-        demos
-            .source
-            .as_deref()
-            .unwrap_or(std::path::Path::new("<demonstrations>")),
-        spec,
-    )?;
+    check_env(demos, spec)?;
     match super::build(cfg)? {
         Algo::Adversarial(m) => {
             super::expert_data::ExpertData::new(demos, &m.parts(), &cfg.algo, spec.num_modes)?;
@@ -103,7 +106,9 @@ pub fn train_from(
     let start = Instant::now();
     cfg.validate()?;
     let spec = make_env()?.spec().clone();
-    check_data(cfg, demos, &spec)?;
+    // The trainers check the rows and labels they take, with the errors of
+    // `check_data`; building the expert rows twice would only cost time.
+    check_env(demos, &spec)?;
     let mut trainer: Box<dyn Trainer> = match super::build(cfg)? {
         Algo::Adversarial(_) => Box::new(AdversarialTrainer::new(cfg, make_env, demos, &spec)?),
         Algo::Bc(bc) => Box::new(BcTrainer::new(cfg, bc, demos, &spec)?),
