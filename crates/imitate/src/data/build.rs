@@ -93,20 +93,43 @@ pub struct ExpertEpisode {
     pub goal_distance: Option<f64>,
 }
 
+impl ExpertEpisode {
+    /// Measures the episode that just ended in `env` after `steps` steps
+    /// (`x0`: the x position at its start, `terminated`: ended by a terminal state).
+    pub fn measure(env: &dyn Env, x0: Option<f64>, steps: usize, terminated: bool) -> Self {
+        let dx = x0.zip(env.position()).map(|(x0, p)| f64::from(p[0]) - x0);
+        let moving = dx.zip(env.dt());
+        ExpertEpisode {
+            len: steps,
+            survived: !terminated && steps >= env.spec().max_steps,
+            vx: moving.map(|(dx, dt)| dx / (steps as f64 * dt)),
+            drift: moving.map(|(dx, _)| dx.abs()),
+            goal_distance: env.goal_distance(),
+        }
+    }
+
+    /// The x position where an episode starts (for [`ExpertEpisode::measure`]).
+    pub fn start_x(env: &dyn Env) -> Option<f64> {
+        env.position().map(|p| f64::from(p[0]))
+    }
+}
+
+/// Mean of `f` over `eps`, if every episode has it.
+pub fn mean_of(eps: &[ExpertEpisode], f: impl Fn(&ExpertEpisode) -> Option<f64>) -> Option<f64> {
+    let v: Vec<f64> = eps.iter().filter_map(f).collect();
+    (!v.is_empty() && v.len() == eps.len()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
 /// Per-mode summary of [`ExpertEpisode`]s (what `imitate demos` prints).
 pub fn summarize_episodes(eps: &[ExpertEpisode]) -> serde_json::Value {
     let n = eps.len().max(1) as f64;
-    let mean = |f: &dyn Fn(&ExpertEpisode) -> Option<f64>| -> Option<f64> {
-        let v: Vec<f64> = eps.iter().filter_map(f).collect();
-        (!v.is_empty() && v.len() == eps.len()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-    };
     serde_json::json!({
         "episodes": eps.len(),
         "survival": eps.iter().filter(|e| e.survived).count() as f64 / n,
         "mean_len": eps.iter().map(|e| e.len as f64).sum::<f64>() / n,
-        "mean_vx": mean(&|e| e.vx),
-        "mean_drift": mean(&|e| e.drift),
-        "mean_goal_distance": mean(&|e| e.goal_distance),
+        "mean_vx": mean_of(eps, |e| e.vx),
+        "mean_drift": mean_of(eps, |e| e.drift),
+        "mean_goal_distance": mean_of(eps, |e| e.goal_distance),
     })
 }
 
@@ -151,7 +174,7 @@ pub fn collect_expert_logged(
     let mut ep = first_episode;
     while out.len() < rows {
         env.reset(child_seed(seed, ep as u64), Some(mode), &mut obs);
-        let x0 = env.position().map(|p| f64::from(p[0]));
+        let x0 = ExpertEpisode::start_x(env);
         let mut steps = 0usize;
         loop {
             expert.act(&obs, mode, &mut rng, &mut act);
@@ -170,14 +193,7 @@ pub fn collect_expert_logged(
             std::mem::swap(&mut obs, &mut next);
             steps += 1;
             if r.done() {
-                let dx = x0.zip(env.position()).map(|(x0, p)| f64::from(p[0]) - x0);
-                log.push(ExpertEpisode {
-                    len: steps,
-                    survived: !r.terminated,
-                    vx: dx.zip(env.dt()).map(|(dx, dt)| dx / (steps as f64 * dt)),
-                    drift: dx.zip(env.dt()).map(|(dx, _)| dx.abs()),
-                    goal_distance: env.goal_distance(),
-                });
+                log.push(ExpertEpisode::measure(env, x0, steps, r.terminated));
             }
             if r.done() || out.len() >= rows {
                 break;

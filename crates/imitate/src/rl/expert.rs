@@ -18,6 +18,7 @@ use super::normalize::{NormalizedEnv, ObsNormalizer};
 use super::policy::{GaussianPolicy, PolicyConfig};
 use super::ppo::{Ppo, PpoConfig};
 use super::sanity::TaskRewardProgress;
+use crate::data::build::{mean_of, ExpertEpisode};
 use crate::env::{Env, EnvSpec, Expert};
 use crate::error::{Error, Result};
 use crate::nn::{MlpCache, TensorStore};
@@ -167,13 +168,13 @@ pub fn evaluate_policy_noisy(
     let (mut u, mut a, mut lp) = (vec![0.0; spec.act_dim], vec![0.0; spec.act_dim], [0.0]);
     let mut x = vec![0.0; spec.obs_dim];
     let mut rng = seeded(seed);
-    let (mut ret, mut len, mut dist, mut have_dist) = (0.0, 0.0, 0.0, true);
+    let (mut ret, mut len) = (0.0, 0.0);
     let mut pos = Some([0.0f64; 2]);
-    let (mut survived, mut vx, mut drift, mut moving) = (0usize, 0.0, 0.0, env.dt().is_some());
+    let mut measured = Vec::with_capacity(episodes);
     let mut cache = crate::nn::MlpCache::default();
     for e in 0..episodes {
         env.reset(child_seed(seed, e as u64), Some(mode), &mut obs);
-        let x0 = env.position().map(|p| f64::from(p[0]));
+        let x0 = ExpertEpisode::start_x(env);
         let mut steps = 0usize;
         let last = loop {
             x.copy_from_slice(&obs);
@@ -198,19 +199,7 @@ pub fn evaluate_policy_noisy(
                 break r;
             }
         };
-        survived += (!last.terminated && steps >= spec.max_steps) as usize;
-        match (x0, env.position(), env.dt()) {
-            (Some(x0), Some(p), Some(dt)) => {
-                let dx = f64::from(p[0]) - x0;
-                vx += dx / (steps as f64 * dt);
-                drift += dx.abs();
-            }
-            _ => moving = false,
-        }
-        match env.goal_distance() {
-            Some(d) => dist += d,
-            None => have_dist = false,
-        }
+        measured.push(ExpertEpisode::measure(env, x0, steps, last.terminated));
         pos = match (pos, env.position()) {
             (Some(p), Some(q)) => Some([p[0] + f64::from(q[0]), p[1] + f64::from(q[1])]),
             _ => None,
@@ -220,11 +209,11 @@ pub fn evaluate_policy_noisy(
     PolicyEval {
         ret: ret / n,
         len: len / n,
-        goal_distance: have_dist.then_some(dist / n),
+        goal_distance: mean_of(&measured, |e| e.goal_distance),
         position: pos.map(|p| [p[0] / n, p[1] / n]),
-        survival: survived as f64 / n,
-        mean_vx: moving.then_some(vx / n),
-        x_drift: moving.then_some(drift / n),
+        survival: measured.iter().filter(|e| e.survived).count() as f64 / n,
+        mean_vx: mean_of(&measured, |e| e.vx),
+        x_drift: mean_of(&measured, |e| e.drift),
     }
 }
 
