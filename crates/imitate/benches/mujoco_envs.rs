@@ -19,7 +19,7 @@ fn bench(c: &mut Criterion) {
             let list = (0..envs).map(|_| make_boxed(name, None).unwrap()).collect();
             let mut v = VecEnv::new(list, 0);
             v.threads = threads;
-            v.reset_all();
+            v.reset_all().unwrap();
             let n = envs * v.spec().act_dim;
             let mut rng = seeded(1);
             let actions: Vec<Vec<f32>> = (0..64)
@@ -29,7 +29,7 @@ fn bench(c: &mut Criterion) {
             g.bench_function(format!("{envs}env-{threads}thread"), |b| {
                 b.iter(|| {
                     for t in 0..1000 {
-                        v.step(&actions[t % 64]);
+                        v.step(&actions[t % 64]).unwrap();
                     }
                 })
             });

@@ -133,12 +133,12 @@ fn threads_give_the_same_rollout_as_one() {
             .collect();
         let mut v = VecEnv::new(envs, 11);
         v.threads = threads;
-        v.reset_all();
+        v.reset_all().unwrap();
         let n = v.len() * v.spec().act_dim;
         let mut out = Vec::new();
         for t in 0..30 {
             let a: Vec<f32> = (0..n).map(|i| ((t * n + i) as f32).cos()).collect();
-            v.step(&a);
+            v.step(&a).unwrap();
             out.extend_from_slice(v.obs());
         }
         out

@@ -33,14 +33,19 @@ pub fn train_classifier(
 ) -> Result<imitate::metrics::BehaviourClassifier> {
     let t = std::time::Instant::now();
     let c = imitate::metrics::BehaviourClassifier::train(demos, cfg, &mut |_, _| {})?;
+    report_classifier(&c, t.elapsed().as_secs_f64(), ui);
+    Ok(c)
+}
+
+/// How well a behaviour classifier separates the held-out expert data.
+pub fn report_classifier(c: &imitate::metrics::BehaviourClassifier, secs: f64, ui: &crate::ui::Ui) {
     ui.info(format!(
         "behaviour classifier: held-out accuracy {:.4}; on held-out expert data NMI {:.3} ENT {:.3} (the metrics' ceiling) ({:.1}s)",
         c.heldout_accuracy,
         imitate::metrics::nmi(&c.heldout_confusion),
         imitate::metrics::ent(&c.heldout_confusion),
-        t.elapsed().as_secs_f64()
+        secs
     ));
-    Ok(c)
 }
 
 /// Per-mode task reward and episode length of an evaluation, rounded, for messages.

@@ -116,11 +116,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}-s{}", cfg.algo, cfg.env, cfg.seed)));
-    // Read and check every input before anything is written.
-    if out.exists() && !a.force && std::fs::read_dir(&out).map_or(true, |mut d| d.next().is_some())
-    {
-        return Err(imitate::Error::Exists(out.clone()).into());
-    }
+    // Every input is read and checked before anything is written.
+    imitate::experiment::ensure_free_dir(&out, a.force)?;
     let (demos, built) = match &a.demos {
         Some(p) => {
             let d = DemoSet::load_for(p, &spec)
@@ -142,24 +139,24 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
             (set, true)
         }
     };
-    imitate::algos::check_data(&cfg, &demos, &spec)?;
-    let mut clf = if a.no_eval {
-        None
-    } else {
-        Some(super::train_classifier(&demos, &cfg.classifier, ui)?)
-    };
-    let mut run = RunDir::create(&out, a.force)?;
-    run.write_config(&cfg)?;
+    let t = std::time::Instant::now();
+    let (mut run, mut clf) = imitate::algos::start_run(&imitate::algos::NewRun {
+        cfg: &cfg,
+        spec: &spec,
+        demos: &demos,
+        keep_demos: built,
+        evaluate: !a.no_eval,
+        out: &out,
+        force: a.force,
+    })?;
+    if let Some(c) = &clf {
+        super::report_classifier(c, t.elapsed().as_secs_f64(), ui);
+    }
     if built {
-        let p = out.join("demos.npz");
-        demos.save(&p, true)?;
         ui.info(format!(
             "built demonstrations with the scripted experts: {}",
-            p.display()
+            out.join("demos.npz").display()
         ));
-    }
-    if let Some(c) = &clf {
-        c.save(&run.checkpoint("classifier"))?;
     }
     fit(&cfg, &*make, &demos, clf.as_mut(), &mut run, None, ui)
 }

@@ -246,7 +246,7 @@ impl Trainer for AdversarialTrainer {
             &mut l.latent,
             false,
             &mut self.rng,
-        );
+        )?;
         let t1 = Instant::now();
         let ld = self.ro.latent_dim;
         let codes: Vec<usize> = (0..self.ro.len())

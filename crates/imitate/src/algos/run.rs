@@ -220,3 +220,50 @@ pub fn train_from(
     }
     Ok((summary, learner))
 }
+
+/// A new run's inputs; [`start_run`] checks them all before it writes anything.
+pub struct NewRun<'a> {
+    /// The full configuration (written to `config.toml`).
+    pub cfg: &'a TrainConfig,
+    /// The env the run trains on.
+    pub spec: &'a crate::env::EnvSpec,
+    /// The demonstrations.
+    pub demos: &'a DemoSet,
+    /// Copy the demonstrations into the run as `demos.npz` (they were built
+    /// or handed over in memory, so no file outside the run holds them).
+    pub keep_demos: bool,
+    /// Train the behaviour classifier the evaluation needs.
+    pub evaluate: bool,
+    /// The run directory.
+    pub out: &'a std::path::Path,
+    /// Replace the files an earlier run wrote there.
+    pub force: bool,
+}
+
+/// Everything a run starts from: its directory (with `config.toml`,
+/// `env_spec.json`, the demonstrations if kept, the classifier) and the
+/// classifier itself. The CLI and the Python module both start runs here, so
+/// the same inputs give the same run.
+pub fn start_run(n: &NewRun) -> Result<(RunDir, Option<BehaviourClassifier>)> {
+    n.cfg.validate()?;
+    crate::experiment::ensure_free_dir(n.out, n.force)?;
+    check_data(n.cfg, n.demos, n.spec)?;
+    let clf = match n.evaluate {
+        true => Some(BehaviourClassifier::train(
+            n.demos,
+            &n.cfg.classifier,
+            &mut |_, _| {},
+        )?),
+        false => None,
+    };
+    let run = RunDir::create(n.out, n.force)?;
+    run.write_config(n.cfg)?;
+    run.write_spec(n.spec)?;
+    if n.keep_demos {
+        n.demos.save(&n.out.join("demos.npz"), true)?;
+    }
+    if let Some(c) = &clf {
+        c.save(&run.checkpoint("classifier"))?;
+    }
+    Ok((run, clf))
+}

@@ -88,6 +88,14 @@ pub trait Env: Send {
     fn state(&self) -> Option<serde_json::Value> {
         None
     }
+    /// An error met by the last reset or step, taken once. The built-in envs
+    /// never fail; an env backed by another language (a Python gymnasium
+    /// env) can raise, and since a step has no error channel of its own it
+    /// then returns a terminal result and leaves the error here for
+    /// [`VecEnv`] to return.
+    fn take_error(&mut self) -> Option<Error> {
+        None
+    }
     /// Restores a [`Env::state`].
     fn set_state(&mut self, _state: &serde_json::Value) -> Result<()> {
         Err(Error::Env {

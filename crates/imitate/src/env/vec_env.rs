@@ -3,6 +3,7 @@
 //! observation of a finished episode is kept for bootstrapping.
 
 use super::{Env, EnvSpec, StepResult};
+use crate::error::Result;
 use crate::rng::child_seed;
 
 /// A batch of environments of one kind.
@@ -122,17 +123,26 @@ impl VecEnv {
     }
 
     /// Resets every env (with `reset_modes`).
-    pub fn reset_all(&mut self) {
+    pub fn reset_all(&mut self) -> Result<()> {
         let d = self.spec.obs_dim;
         for (i, env) in self.envs.iter_mut().enumerate() {
             let s = Self::next_seed(self.seed, i, &mut self.episodes[i]);
             env.reset(s, self.reset_modes[i], &mut self.obs[i * d..(i + 1) * d]);
         }
+        self.take_error()
+    }
+
+    /// The first error an env met (see [`Env::take_error`]).
+    fn take_error(&mut self) -> Result<()> {
+        match self.envs.iter_mut().find_map(|e| e.take_error()) {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
     }
 
     /// Steps every env with `actions: [n, act_dim]`; envs whose episode ended
     /// are reset (their last observation goes to `final_obs`).
-    pub fn step(&mut self, actions: &[f32]) -> &[StepResult] {
+    pub fn step(&mut self, actions: &[f32]) -> Result<&[StepResult]> {
         let (d, a) = (self.spec.obs_dim, self.spec.act_dim);
         assert_eq!(
             actions.len(),
@@ -190,7 +200,8 @@ impl VecEnv {
                 }
             });
         }
-        &self.results
+        self.take_error()?;
+        Ok(&self.results)
     }
 }
 
@@ -213,13 +224,13 @@ mod tests {
         let mut a = make(5);
         let mut b = make(5);
         b.threads = 2;
-        a.reset_all();
-        b.reset_all();
+        a.reset_all().unwrap();
+        b.reset_all().unwrap();
         let act: Vec<f32> = (0..10).map(|i| (i as f32 * 0.7).sin()).collect();
         let mut dones = 0;
         for _ in 0..60 {
-            let ra = a.step(&act).to_vec();
-            let rb = b.step(&act).to_vec();
+            let ra = a.step(&act).unwrap().to_vec();
+            let rb = b.step(&act).unwrap().to_vec();
             assert_eq!(ra, rb);
             assert_eq!(a.obs(), b.obs());
             dones += ra.iter().filter(|r| r.done()).count();

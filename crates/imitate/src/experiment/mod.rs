@@ -4,6 +4,7 @@
 //! ```text
 //! RUN_DIR/
 //!   config.toml          the full configuration of the run
+//!   env_spec.json        the env's id, sizes and parameters
 //!   metrics.csv          one row per logged iteration (header = metric names)
 //!   checkpoints/*.safetensors
 //!   summary.json         final metrics and timings
@@ -28,6 +29,17 @@ pub fn ensure_free(path: &Path, force: bool) -> Result<()> {
     }
 }
 
+/// Refuses a non-empty directory `dir` unless `force`: a run never lands
+/// among someone's files uninvited.
+pub fn ensure_free_dir(dir: &Path, force: bool) -> Result<()> {
+    let non_empty = dir.exists() && std::fs::read_dir(dir).map_or(true, |mut d| d.next().is_some());
+    if non_empty && !force {
+        Err(Error::Exists(dir.to_path_buf()))
+    } else {
+        Ok(())
+    }
+}
+
 /// The files a run writes at its top level; `--force` replaces exactly these.
 pub const RUN_FILES: &[&str] = &[
     "config.toml",
@@ -38,6 +50,7 @@ pub const RUN_FILES: &[&str] = &[
     "trajectories.png",
     "curves.png",
     "demos.npz",
+    "env_spec.json",
 ];
 
 /// Whether `name` in `checkpoints/` is one a run writes: `final`, `classifier`,
@@ -123,6 +136,14 @@ impl RunDir {
     pub fn write_config<T: Serialize>(&self, config: &T) -> Result<()> {
         let p = self.root.join("config.toml");
         let s = toml::to_string_pretty(config).map_err(|e| Error::format(&p, e.to_string()))?;
+        crate::files::write_atomic(&p, s.as_bytes())
+    }
+
+    /// Writes `env_spec.json`: the env's sizes, so that a run on an env the
+    /// registry does not know (a Python env) can still be loaded.
+    pub fn write_spec<T: Serialize>(&self, spec: &T) -> Result<()> {
+        let p = self.root.join("env_spec.json");
+        let s = serde_json::to_string_pretty(spec).map_err(|e| Error::format(&p, e.to_string()))?;
         crate::files::write_atomic(&p, s.as_bytes())
     }
 

@@ -212,7 +212,7 @@ pub fn evaluate(
                 spec.act_dim,
                 lat.dim(),
             );
-            ro.collect(&mut venv, policy, &mut lat, true, &mut rng);
+            ro.collect(&mut venv, policy, &mut lat, true, &mut rng)?;
             let x = features(&ro.next_obs, &ro.actions, spec.obs_dim, spec.act_dim);
             let pred = classifier.predict(&x);
             for &y in &pred {

@@ -210,14 +210,14 @@ impl Rollout {
         latent: &mut dyn LatentSource,
         deterministic: bool,
         rng: &mut Rng,
-    ) {
+    ) -> crate::Result<()> {
         let (n, d, ld, a) = (self.n_envs, self.obs_dim, self.latent_dim, self.act_dim);
         let inp = d + ld;
         assert_eq!(venv.len(), n, "rollout: env count");
         assert_eq!(venv.spec().obs_dim, d, "rollout: obs_dim");
         assert_eq!(latent.dim(), ld, "rollout: latent dim");
         if !self.started {
-            venv.reset_all();
+            venv.reset_all()?;
             for i in 0..n {
                 latent.sample(i, rng, &mut self.cur_latent[i * ld..(i + 1) * ld]);
             }
@@ -248,7 +248,7 @@ impl Rollout {
             self.u[base * a..(base + n) * a].copy_from_slice(&self.scratch_u);
             self.actions[base * a..(base + n) * a].copy_from_slice(&self.scratch_a);
             self.logp[base..base + n].copy_from_slice(&self.scratch_lp);
-            let results = venv.step(&self.scratch_a);
+            let results = venv.step(&self.scratch_a)?;
             for (i, r) in results.iter().enumerate() {
                 let row = base + i;
                 self.env_reward[row] = r.reward;
@@ -287,6 +287,7 @@ impl Rollout {
                 }
             }
         }
+        Ok(())
     }
 
     /// Fills `values` and `next_values` with one batched pass of `value_net`.

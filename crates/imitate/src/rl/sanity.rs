@@ -100,7 +100,7 @@ pub fn train_on_task_reward_from(
         first = st.get_json("resume.iterations")?;
     }
     for it in first..iterations {
-        ro.collect(&mut venv, &mut ppo.policy, &mut NoLatent, false, &mut rng);
+        ro.collect(&mut venv, &mut ppo.policy, &mut NoLatent, false, &mut rng)?;
         for (r, e) in ro.rewards.iter_mut().zip(&ro.eval_reward) {
             *r = e * reward_scale;
         }
