@@ -47,6 +47,10 @@ pub enum Error {
     /// built in memory).
     #[error("{source_name}: {msg}")]
     Data { source_name: String, msg: String },
+    /// The caller stopped the run from its progress hook (an interrupt, an
+    /// exception in a Python callback).
+    #[error("run stopped by its caller: {0}")]
+    Stopped(String),
     /// Refusing to destroy something the user wrote.
     #[error("{} already exists; pass --force to overwrite it", .0.display())]
     Exists(PathBuf),

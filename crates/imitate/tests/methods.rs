@@ -67,7 +67,7 @@ fn final_nmi(algo: &str, seed: u64, d: &DemoSet, clf: &mut BehaviourClassifier) 
         d,
         Some(clf),
         None,
-        &mut |_| {},
+        &mut |_| Ok(()),
     )
     .unwrap();
     s.eval.unwrap().nmi
@@ -107,6 +107,7 @@ fn gail_discriminator_learns_and_policy_moves_toward_the_experts() {
     let mut curve = Vec::new();
     train(&tiny("gail", 0), &make_env, &d, None, None, &mut |p| {
         curve.push((p.record.disc.gan_loss, p.record.disc.acc_expert));
+        Ok(())
     })
     .unwrap();
     // Early on the discriminator wins easily; its loss is well below chance (ln 2).
@@ -121,7 +122,7 @@ fn checkpoints_restore_the_same_policy() {
     let d = demos();
     let mut cfg = tiny("ess-infogail", 3);
     cfg.total_env_steps = 2000;
-    let (_, learner) = train(&cfg, &make_env, &d, None, None, &mut |_| {}).unwrap();
+    let (_, learner) = train(&cfg, &make_env, &d, None, None, &mut |_| Ok(())).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("c.safetensors");
     learner.to_store(&cfg).unwrap().save(&p).unwrap();
@@ -172,7 +173,7 @@ fn methods_that_need_labels_refuse_unlabeled_demos() {
         &d,
         None,
         None,
-        &mut |_| {},
+        &mut |_| Ok(()),
     )
     .err()
     .unwrap()
@@ -181,7 +182,7 @@ fn methods_that_need_labels_refuse_unlabeled_demos() {
     // InfoGAIL uses no labels and trains.
     let mut c = tiny("infogail", 0);
     c.total_env_steps = 960;
-    train(&c, &make_env, &d, None, None, &mut |_| {}).unwrap();
+    train(&c, &make_env, &d, None, None, &mut |_| Ok(())).unwrap();
 }
 
 #[test]
@@ -253,7 +254,7 @@ fn missing_labels_are_a_data_error_naming_the_file() {
     d.save(&p, false).unwrap();
     let d = DemoSet::load(&p).unwrap();
     for algo in ["ess-infogail", "triple-gail", "bc"] {
-        let err = train(&tiny(algo, 0), &make_env, &d, None, None, &mut |_| {})
+        let err = train(&tiny(algo, 0), &make_env, &d, None, None, &mut |_| Ok(()))
             .err()
             .unwrap();
         assert!(matches!(err, imitate::Error::Data { .. }), "{algo}: {err}");
@@ -304,7 +305,8 @@ fn intention_gan_learns_a_posterior_over_its_intentions() {
         cfg.total_env_steps = 48_000;
         let mut acc = Vec::new();
         let (_, learner) = train(&cfg, &make_env, &d, None, None, &mut |p| {
-            acc.push(p.record.disc.qc_policy_acc)
+            acc.push(p.record.disc.qc_policy_acc);
+            Ok(())
         })
         .unwrap();
         // The entropy bonus λ_H reaches PPO.
@@ -326,7 +328,7 @@ fn per_mode_behaviour_cloning_follows_its_label_and_unconditional_does_not() {
     let run = |algo: &str, clf: &mut BehaviourClassifier| {
         let mut cfg = tiny(algo, 0);
         cfg.set("method.epochs", 100).unwrap();
-        let (s, _) = train(&cfg, &make_env, &d, Some(clf), None, &mut |_| {}).unwrap();
+        let (s, _) = train(&cfg, &make_env, &d, Some(clf), None, &mut |_| Ok(())).unwrap();
         s.eval.unwrap()
     };
     let per_mode = run("bc", &mut clf);
@@ -347,7 +349,8 @@ fn elastic_infogail_contrastive_loss_falls_and_its_prior_moves() {
     cfg.total_env_steps = 12_000;
     let mut rec = Vec::new();
     train(&cfg, &make_env, &d, None, None, &mut |p| {
-        rec.push((p.record.disc.contrastive, p.record.prior_max))
+        rec.push((p.record.disc.contrastive, p.record.prior_max));
+        Ok(())
     })
     .unwrap();
     let (first, last) = (rec[0], rec[rec.len() - 1]);
@@ -372,7 +375,7 @@ fn triple_gail_selector_labels_the_unlabeled_demos_and_codes_separate_modes() {
             &d,
             Some(&mut clf),
             None,
-            &mut |_| {},
+            &mut |_| Ok(()),
         )
         .unwrap();
         nmi += s.eval.unwrap().nmi / 2.0;

@@ -267,6 +267,7 @@ fn fit(
             "it {} reward {:.3} D acc {:.2}/{:.2} qc_lab {:.2} prior_max {:.2} kl {:.4} lr {:.1e}",
             r.iteration, r.reward_mean, r.disc.acc_policy, r.disc.acc_expert, r.disc.qc_labeled_acc, r.prior_max, r.ppo.approx_kl, r.ppo.policy_lr
         ));
+            Ok(())
         },
         resume,
     )?;

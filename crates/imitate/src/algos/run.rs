@@ -78,14 +78,16 @@ pub fn check_data(cfg: &TrainConfig, demos: &DemoSet, spec: &crate::env::EnvSpec
 
 /// Trains `cfg.algo` on `demos`. With a `classifier`, evaluates at the
 /// configured interval and at the end; with a `run` directory, logs metrics
-/// and writes checkpoints and the summary there.
+/// and writes checkpoints and the summary there. `progress` sees every
+/// iteration's record after it is logged; an error from it stops the run
+/// there (an interrupt from Python), which `--resume` can continue.
 pub fn train(
     cfg: &TrainConfig,
     make_env: &dyn Fn() -> Result<Box<dyn Env>>,
     demos: &DemoSet,
     classifier: Option<&mut BehaviourClassifier>,
     run: Option<&mut RunDir>,
-    progress: &mut dyn FnMut(&Progress),
+    progress: &mut dyn FnMut(&Progress) -> Result<()>,
 ) -> Result<(TrainSummary, Learner)> {
     train_from(cfg, make_env, demos, classifier, run, progress, None)
 }
@@ -100,7 +102,7 @@ pub fn train_from(
     demos: &DemoSet,
     mut classifier: Option<&mut BehaviourClassifier>,
     mut run: Option<&mut RunDir>,
-    progress: &mut dyn FnMut(&Progress),
+    progress: &mut dyn FnMut(&Progress) -> Result<()>,
     resume: Option<&TensorStore>,
 ) -> Result<(TrainSummary, Learner)> {
     let start = Instant::now();
@@ -203,7 +205,7 @@ pub fn train_from(
         progress(&Progress {
             record: &rec,
             iterations,
-        });
+        })?;
     }
     summary.wall_s = wall0 + start.elapsed().as_secs_f64();
     summary.env_steps_per_s = summary.env_steps as f64 / summary.wall_s;

@@ -147,6 +147,18 @@ impl RunDir {
         crate::files::write_atomic(&p, s.as_bytes())
     }
 
+    /// Reads `env_spec.json` (`None`: the run predates that file).
+    pub fn read_spec<T: serde::de::DeserializeOwned>(&self) -> Result<Option<T>> {
+        let p = self.root.join("env_spec.json");
+        if !p.exists() {
+            return Ok(None);
+        }
+        let s = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+        serde_json::from_str(&s)
+            .map(Some)
+            .map_err(|e| Error::format(&p, e.to_string()))
+    }
+
     /// The text of `config.toml` and its path.
     pub fn config_text(&self) -> Result<(String, PathBuf)> {
         let p = self.root.join("config.toml");
