@@ -6,8 +6,7 @@
 fn main() {
     println!("cargo::rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
     let dir = std::env::var("MUJOCO_DYNAMIC_LINK_DIR").ok();
-    match (std::env::var_os("CARGO_FEATURE_MUJOCO"), dir) {
-        (Some(_), Some(d)) => println!("cargo::rustc-link-arg=-Wl,-rpath,{d}"),
-        _ => {}
+    if let (Some(_), Some(d)) = (std::env::var_os("CARGO_FEATURE_MUJOCO"), dir) {
+        println!("cargo::rustc-link-arg=-Wl,-rpath,{d}");
     }
 }

@@ -123,6 +123,10 @@ def train(algo: str = "ess-infogail", env: Any = "trajectory2d", demos: Any = No
         sample.close()
         if n_envs is not None and "ppo.n_envs" not in cfg and "n_envs" not in cfg.get("ppo", {}):
             cfg["ppo.n_envs"] = n_envs
+        # A Python env's state cannot be saved into a resume point (resuming
+        # is the CLI's `imitate train --resume`, on built-in envs).
+        if "resume_every" not in cfg:
+            cfg["resume_every"] = 0
         max_steps = spec["max_steps"]
         kwargs["env_factory"] = lambda: _Adapter(factory(), max_steps)
         kwargs["env_spec_json"] = json.dumps(spec)

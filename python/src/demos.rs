@@ -121,7 +121,9 @@ impl DemoData {
             info: serde_json::from_str(info_json).unwrap_or(serde_json::Value::Null),
             source: None,
         };
-        set.data.validate(num_modes).map_err(|m| py_err(set.error(m)))?;
+        set.data
+            .validate(num_modes)
+            .map_err(|m| py_err(set.error(m)))?;
         Ok(DemoData { set })
     }
 

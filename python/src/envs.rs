@@ -68,9 +68,7 @@ impl RustEnv {
     ) -> PyResult<(Bound<'py, PyBytes>, f32, f32, bool, bool)> {
         let a = bytes_f32(action, "action", self.env.spec().act_dim)?;
         if a.iter().any(|x| !x.is_finite()) {
-            return Err(PyValueError::new_err(format!(
-                "action {a:?} is not finite"
-            )));
+            return Err(PyValueError::new_err(format!("action {a:?} is not finite")));
         }
         let r = self.env.step(&a, &mut self.obs);
         Ok((
@@ -133,8 +131,8 @@ pub struct PyEnv {
 impl PyEnv {
     /// Builds one env with the Python factory (a callable returning an adapter).
     pub fn make(factory: &Py<PyAny>, spec: &EnvSpec, slot: &ErrorSlot) -> imitate::Result<Self> {
-        let adapter = Python::attach(|py| factory.call0(py))
-            .map_err(|e| stash(slot, &spec.id, e))?;
+        let adapter =
+            Python::attach(|py| factory.call0(py)).map_err(|e| stash(slot, &spec.id, e))?;
         Ok(PyEnv {
             adapter,
             spec: spec.clone(),

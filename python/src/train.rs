@@ -26,7 +26,9 @@ fn build_config(algo: &str, config_json: &str, env: Option<&str>) -> PyResult<Tr
     };
     let to_toml = |k: &str, v: serde_json::Value| {
         toml::Value::try_from(v).map_err(|e| {
-            PyValueError::new_err(format!("config key `{k}`: {e} (None is not a config value)"))
+            PyValueError::new_err(format!(
+                "config key `{k}`: {e} (None is not a config value)"
+            ))
         })
     };
     let mut file = toml::Table::new();
@@ -143,7 +145,8 @@ pub fn train(
             },
             None,
         )?;
-        serde_json::to_string(&summary).map_err(|e| imitate::Error::config("summary", e.to_string()))
+        serde_json::to_string(&summary)
+            .map_err(|e| imitate::Error::config("summary", e.to_string()))
     });
     result.map_err(|e| {
         let own = slot.lock().unwrap_or_else(|p| p.into_inner()).take();
