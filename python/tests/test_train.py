@@ -147,3 +147,13 @@ def test_methods_and_default_configs_are_listed():
     assert {"ess-infogail", "gail", "infogail", "triple-gail", "bc"} <= set(m)
     cfg = imitate.default_config("ess-infogail")
     assert cfg["algo"] == "ess-infogail" and cfg["total_env_steps"] == 2_000_000
+
+
+def test_a_vector_env_gives_its_factory_and_its_width(tmp_path, point_mass_demos):
+    import gymnasium as gym
+
+    venv = gym.vector.SyncVectorEnv([PointMass for _ in range(4)])
+    cfg = {k: v for k, v in TINY.items() if k != "ppo.n_envs"}
+    run = imitate.train("gail", venv, point_mass_demos, config=cfg, env_steps=480,
+                        out=tmp_path / "run", progress=False)
+    assert run.config["ppo"]["n_envs"] == 4 and run.summary["env_steps"] == 480
