@@ -31,6 +31,27 @@ pub struct Args {
     /// Print the cells and what would be done with each, and stop.
     #[arg(long)]
     pub dry_run: bool,
+    /// Where cells train: `local` processes, or tasks on a `ray` cluster.
+    #[arg(long, value_enum, default_value_t = Engine::Local)]
+    pub engine: Engine,
+    /// The Ray cluster (`HOST:PORT` of its head, or `auto` on a cluster node).
+    #[arg(long, required_if_eq("engine", "ray"))]
+    pub address: Option<String>,
+    /// The Python with the `ray` package that drives the Ray engine
+    /// (default: $IMITATE_PYTHON, else python3).
+    #[arg(long)]
+    pub python: Option<PathBuf>,
+}
+
+/// Where a sweep's cells train.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Engine {
+    /// Child processes of this one (`--jobs` at once).
+    Local,
+    /// One task per cell on a Ray cluster (`--address`): the binary, the MuJoCo
+    /// library and the demonstrations travel to the workers, each run
+    /// directory comes back; a cell that was interrupted starts over there.
+    Ray,
 }
 
 /// One cell's state in `sweep.json`.
@@ -53,6 +74,11 @@ fn train_args(c: &Cell) -> Vec<String> {
             "-q".into(),
         ];
     }
+    fresh_train_args(c)
+}
+
+/// The arguments of `imitate train` that start a cell from the beginning.
+fn fresh_train_args(c: &Cell) -> Vec<String> {
     let mut a: Vec<String> = [
         "train",
         "--env",
@@ -163,7 +189,6 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         toml::to_string_pretty(&spec)?.as_bytes(),
     )?;
     let logs = dir.join("logs");
-    let log_of = |id: &str| logs.join(format!("{}.log", id.replace('/', "_")));
     let mut status: BTreeMap<String, CellStatus> = BTreeMap::new();
 
     // Demonstrations, once per file.
@@ -219,14 +244,54 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         }
     }
     let skipped = status.values().filter(|s| s.status == "done").count();
+    let how = match a.engine {
+        Engine::Local => format!("{} jobs", a.jobs),
+        Engine::Ray => "on Ray".to_string(),
+    };
     ui.info(format!(
-        "sweep {}: {total} cells, {skipped} already done, {} to run, {} jobs -> {}",
+        "sweep {}: {total} cells, {skipped} already done, {} to run, {how} -> {}",
         spec.name,
         pending.len(),
-        a.jobs,
         dir.display()
     ));
     write_status(&dir, &spec.name, &status)?;
+    match a.engine {
+        Engine::Local => run_local(&a, &spec.name, &dir, &cells, pending, &mut status, ui)?,
+        Engine::Ray => run_ray(&a, &spec.name, &dir, &cells, pending, &mut status, ui)?,
+    }
+    let failed: Vec<String> = status
+        .iter()
+        .filter(|(_, s)| s.status == "failed")
+        .map(|(id, s)| format!("{id}: {}", s.error.clone().unwrap_or_default()))
+        .collect();
+    if !failed.is_empty() {
+        anyhow::bail!(
+            "{} of {total} cells failed (details in {}):\n{}",
+            failed.len(),
+            dir.join("sweep.json").display(),
+            failed.join("\n")
+        );
+    }
+    ui.info(format!(
+        "sweep {}: all {total} cells done in {}",
+        spec.name,
+        dir.display()
+    ));
+    Ok(())
+}
+
+/// Trains the pending cells as child processes, `--jobs` at once.
+fn run_local(
+    a: &Args,
+    name: &str,
+    dir: &Path,
+    cells: &[Cell],
+    mut pending: Vec<(usize, usize)>,
+    status: &mut BTreeMap<String, CellStatus>,
+    ui: &Ui,
+) -> Result<()> {
+    let logs = dir.join("logs");
+    let log_of = |id: &str| logs.join(format!("{}.log", id.replace('/', "_")));
     pending.reverse(); // pop() takes them in grid order
     let mut running: Vec<(usize, usize, Child, Instant)> = Vec::new();
     let (start, mut last_report) = (Instant::now(), Instant::now());
@@ -255,7 +320,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
                         error,
                     };
                     status.insert(c.id(), st);
-                    write_status(&dir, &spec.name, &status)?;
+                    write_status(dir, name, status)?;
                     continue;
                 }
             };
@@ -269,7 +334,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
                 },
             );
             running.push((i, attempts + 1, child, Instant::now()));
-            write_status(&dir, &spec.name, &status)?;
+            write_status(dir, name, status)?;
         }
         std::thread::sleep(Duration::from_millis(50));
         let mut k = 0;
@@ -312,47 +377,208 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
                     },
                 );
             }
-            write_status(&dir, &spec.name, &status)?;
+            write_status(dir, name, status)?;
         }
         if last_report.elapsed() > Duration::from_secs(10)
             || (pending.is_empty() && running.is_empty())
         {
             last_report = Instant::now();
-            let count = |s: &str| status.values().filter(|c| c.status == s).count();
-            let left = pending.len() + running.len();
-            let eta = if durations.is_empty() {
-                "ETA unknown".to_string()
-            } else {
-                let mean = durations.iter().sum::<f64>() / durations.len() as f64;
-                format!("ETA {:.0}s", mean * left as f64 / a.jobs as f64)
-            };
-            ui.info(format!(
-                "[{:.0}s] {} done, {} running, {} failed, {} pending; {eta}",
-                start.elapsed().as_secs_f64(),
-                count("done"),
-                running.len(),
-                count("failed"),
-                pending.len()
+            let left = (running.len(), pending.len());
+            ui.info(progress_line(status, left, &durations, a.jobs, start));
+        }
+    }
+    Ok(())
+}
+
+/// `[time] done, running, failed, pending; ETA` of a sweep; `left` is
+/// (running, pending); the ETA assumes `parallel` cells at once.
+fn progress_line(
+    status: &BTreeMap<String, CellStatus>,
+    left: (usize, usize),
+    durations: &[f64],
+    parallel: usize,
+    start: Instant,
+) -> String {
+    let count = |s: &str| status.values().filter(|c| c.status == s).count();
+    let eta = if durations.is_empty() {
+        "ETA unknown".to_string()
+    } else {
+        let mean = durations.iter().sum::<f64>() / durations.len() as f64;
+        let n = (left.0 + left.1) as f64;
+        format!("ETA {:.0}s", mean * n / parallel.max(1) as f64)
+    };
+    format!(
+        "[{:.0}s] {} done, {} running, {} failed, {} pending; {eta}",
+        start.elapsed().as_secs_f64(),
+        count("done"),
+        left.0,
+        count("failed"),
+        left.1
+    )
+}
+
+/// One event line of the Ray driver.
+#[derive(serde::Deserialize)]
+struct RayEvent {
+    id: String,
+    event: String,
+    attempt: usize,
+    #[serde(default)]
+    seconds: f64,
+    #[serde(default)]
+    error: Option<String>,
+}
+
+/// Trains the pending cells as tasks on a Ray cluster through the driver
+/// compiled into this binary (`ray_driver.py`), which reports each cell's
+/// start, end or failure as a JSON line.
+fn run_ray(
+    a: &Args,
+    name: &str,
+    dir: &Path,
+    cells: &[Cell],
+    pending: Vec<(usize, usize)>,
+    status: &mut BTreeMap<String, CellStatus>,
+    ui: &Ui,
+) -> Result<()> {
+    use std::io::BufRead;
+    if pending.is_empty() {
+        return Ok(());
+    }
+    let address = a
+        .address
+        .as_deref()
+        .context("--engine ray needs --address")?;
+    let driver = dir.join("ray_driver.py");
+    imitate::files::write_atomic(&driver, include_str!("ray_driver.py").as_bytes())?;
+    let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
+    let list: Vec<serde_json::Value> = pending
+        .iter()
+        .map(|&(i, _)| {
+            let c = &cells[i];
+            serde_json::json!({
+                "id": c.id(),
+                "args": fresh_train_args(c),
+                "dir": c.dir.display().to_string(),
+                "demos": c.demos.display().to_string(),
+                "demos_abs": abs(&c.demos).display().to_string(),
+            })
+        })
+        .collect();
+    let cells_file = dir.join("ray-cells.json");
+    imitate::files::write_atomic(&cells_file, serde_json::to_string_pretty(&list)?.as_bytes())?;
+    let python = a
+        .python
+        .clone()
+        .or_else(|| std::env::var_os("IMITATE_PYTHON").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("python3"));
+    let exe = std::env::current_exe().context("locating the imitate binary")?;
+    let log = dir.join("logs").join("ray-driver.log");
+    std::fs::create_dir_all(dir.join("logs"))?;
+    let mut cmd = Command::new(&python);
+    cmd.arg(&driver)
+        .args(["--address", address, "--retries", &a.retries.to_string()])
+        .arg("--binary")
+        .arg(&exe)
+        .arg("--cells")
+        .arg(&cells_file)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&log)?);
+    if let Some(lib) = option_env!("MUJOCO_DYNAMIC_LINK_DIR") {
+        cmd.arg("--lib-dir").arg(lib);
+    }
+    ui.info(format!(
+        "Ray engine: {} cells to the cluster at {address} (driver: {} {})",
+        list.len(),
+        python.display(),
+        driver.display()
+    ));
+    let mut child = cmd
+        .spawn()
+        .with_context(|| format!("starting the Ray driver with {}", python.display()))?;
+    let out = child.stdout.take().context("the driver's output")?;
+    let (start, mut durations) = (Instant::now(), Vec::new());
+    let mut running = 0usize;
+    let mut left = list.len();
+    for line in std::io::BufReader::new(out).lines() {
+        let line = line?;
+        let Ok(e) = serde_json::from_str::<RayEvent>(&line) else {
+            continue;
+        };
+        let (st, err) = match e.event.as_str() {
+            "start" => {
+                running += 1;
+                ("running", None)
+            }
+            "retry" => {
+                running -= 1;
+                ui.info(format!(
+                    "{} failed (attempt {}): {}; retrying",
+                    e.id,
+                    e.attempt,
+                    e.error.clone().unwrap_or_default()
+                ));
+                ("running", e.error)
+            }
+            "done" => {
+                (running, left) = (running - 1, left - 1);
+                durations.push(e.seconds);
+                ("done", None)
+            }
+            _ => {
+                (running, left) = (running - 1, left - 1);
+                ui.info(format!(
+                    "{} failed after {} attempts: {}",
+                    e.id,
+                    e.attempt,
+                    e.error.clone().unwrap_or_default()
+                ));
+                ("failed", e.error)
+            }
+        };
+        status.insert(
+            e.id.clone(),
+            CellStatus {
+                status: st,
+                attempts: e.attempt,
+                seconds: e.seconds,
+                error: err.filter(|_| st == "failed"),
+            },
+        );
+        write_status(dir, name, status)?;
+        if st != "running" {
+            let queued = left.saturating_sub(running);
+            ui.info(progress_line(
+                status,
+                (running, queued),
+                &durations,
+                running.max(1),
+                start,
             ));
         }
     }
-    let failed: Vec<String> = status
-        .iter()
-        .filter(|(_, s)| s.status == "failed")
-        .map(|(id, s)| format!("{id}: {}", s.error.clone().unwrap_or_default()))
-        .collect();
-    if !failed.is_empty() {
-        anyhow::bail!(
-            "{} of {total} cells failed (details in {}):\n{}",
-            failed.len(),
-            dir.join("sweep.json").display(),
-            failed.join("\n")
-        );
+    let exit = child.wait()?;
+    // A cell the driver never finished (it stopped, or the cluster went away) is failed, not dropped.
+    let why = format!(
+        "the Ray driver exited ({exit}) before this cell finished: {}",
+        tail(&log)
+    );
+    for &(i, attempts) in &pending {
+        let c = &cells[i];
+        let unfinished = status.get(&c.id()).is_none_or(|s| s.status == "running");
+        if unfinished {
+            status.insert(
+                c.id(),
+                CellStatus {
+                    status: "failed",
+                    attempts,
+                    seconds: 0.0,
+                    error: Some(why.clone()),
+                },
+            );
+        }
     }
-    ui.info(format!(
-        "sweep {}: all {total} cells done in {}",
-        spec.name,
-        dir.display()
-    ));
+    write_status(dir, name, status)?;
     Ok(())
 }
