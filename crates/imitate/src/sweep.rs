@@ -154,6 +154,12 @@ impl Cell {
     pub fn id(&self) -> String {
         format!("{}/{}/{}/s{}", self.env, self.variant, self.algo, self.seed)
     }
+    /// Whether the id matches a glob pattern (`*` any run of characters,
+    /// `?` one character, `[0-2]` one of a set or range), e.g.
+    /// `trajectory2d/*/s[0-2]` or `*/ess-infogail/*`.
+    pub fn matches(&self, pattern: &str) -> bool {
+        glob(pattern.as_bytes(), self.id().as_bytes())
+    }
     /// Finished: its summary exists.
     pub fn is_done(&self) -> bool {
         self.dir.join("summary.json").is_file()
@@ -292,8 +298,51 @@ impl SweepSpec {
     }
 }
 
+/// Glob matching of `text` against `pat` (`*`, `?`, `[...]` with ranges).
+fn glob(pat: &[u8], text: &[u8]) -> bool {
+    match pat.first() {
+        None => text.is_empty(),
+        Some(b'*') => (0..=text.len()).any(|i| glob(&pat[1..], &text[i..])),
+        Some(b'?') => !text.is_empty() && glob(&pat[1..], &text[1..]),
+        Some(b'[') => {
+            let Some(end) = pat.iter().position(|&c| c == b']') else {
+                return text.first() == Some(&b'[') && glob(&pat[1..], &text[1..]);
+            };
+            let set = &pat[1..end];
+            let Some(&c) = text.first() else {
+                return false;
+            };
+            let mut hit = false;
+            let mut i = 0;
+            while i < set.len() {
+                if i + 2 < set.len() && set[i + 1] == b'-' {
+                    hit |= set[i] <= c && c <= set[i + 2];
+                    i += 3;
+                } else {
+                    hit |= set[i] == c;
+                    i += 1;
+                }
+            }
+            hit && glob(&pat[end + 1..], &text[1..])
+        }
+        Some(&p) => text.first() == Some(&p) && glob(&pat[1..], &text[1..]),
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn glob_patterns_select_cells() {
+        use super::glob;
+        let m = |p: &str, t: &str| glob(p.as_bytes(), t.as_bytes());
+        let id = "trajectory2d/base/ess-infogail/s1";
+        assert!(m("*", id) && m(id, id) && m("trajectory2d/*", id));
+        assert!(m("*/ess-infogail/*", id) && !m("*/gail/*", id));
+        assert!(m("*/s[0-2]", id) && !m("*/s[2-9]", id) && m("*/s?", id));
+        assert!(!m("*/s[0-2]", "trajectory2d/base/gail/s10"));
+        assert!(m("*/s1?", "trajectory2d/base/gail/s10") && !m("reacher6*", id));
+    }
+
     use super::*;
 
     #[test]

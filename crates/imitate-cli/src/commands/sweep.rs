@@ -28,6 +28,10 @@ pub struct Args {
     /// Further attempts of a failed cell before it is reported as failed.
     #[arg(long, default_value_t = 1)]
     pub retries: usize,
+    /// Only the cells whose id (`ENV/VARIANT/METHOD/sSEED`) matches one of
+    /// these glob patterns (repeatable), e.g. `--cells 'trajectory2d/*/s[0-2]'`.
+    #[arg(long = "cells", value_name = "GLOB")]
+    pub only: Vec<String>,
     /// Print the cells and what would be done with each, and stop.
     #[arg(long)]
     pub dry_run: bool,
@@ -169,7 +173,16 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .dir
         .clone()
         .unwrap_or_else(|| PathBuf::from("experiments/results").join(&spec.name));
-    let cells = spec.cells(&dir);
+    let mut cells = spec.cells(&dir);
+    if !a.only.is_empty() {
+        cells.retain(|c| a.only.iter().any(|p| c.matches(p)));
+        anyhow::ensure!(
+            !cells.is_empty(),
+            "no cell of {} matches --cells {}",
+            a.spec.display(),
+            a.only.join(" ")
+        );
+    }
     if a.dry_run {
         for c in &cells {
             let what = if c.is_done() {
