@@ -54,6 +54,50 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     // Nothing left to do.
     let (ok, log) = imitate(d, &["sweep", "s.toml", "--dir", "sw"]);
     assert!(ok && log.contains("4 already done, 0 to run"), "{log}");
+    // A part of the grid by glob.
+    let (ok, log) = imitate(
+        d,
+        &[
+            "sweep",
+            "s.toml",
+            "--dir",
+            "sw",
+            "--dry-run",
+            "--cells",
+            "*/gail/s[1-9]",
+        ],
+    );
+    assert!(
+        ok && log.trim() == "done   trajectory2d/base/gail/s1",
+        "{log}"
+    );
+    let (ok, log) = imitate(
+        d,
+        &["sweep", "s.toml", "--dir", "sw", "--cells", "reacher6/*"],
+    );
+    assert!(
+        !ok && log.contains("no cell of s.toml matches --cells reacher6/*"),
+        "{log}"
+    );
+    // The paper's Table 1 from the sweep: each method's seeds beside the paper's figures.
+    let (ok, log) = imitate(d, &["report", "--table1", "sw", "--out", "t1.md"]);
+    assert!(ok, "{log}");
+    let t1 = std::fs::read_to_string(d.join("t1.md")).unwrap();
+    let row = |m: &str| {
+        t1.lines()
+            .find(|l| l.starts_with(&format!("| {m} |")))
+            .unwrap_or_default()
+            .to_string()
+    };
+    assert!(
+        row("gail").contains("| 2/2 |") && row("gail").contains("| 0.392 |"),
+        "{t1}"
+    );
+    assert!(
+        row("ess-infogail").contains("| 0.910 |") && row("ess-infogail").contains("| 0.131 |"),
+        "{t1}"
+    );
+    assert!(!t1.contains("acgail") && t1.contains("imbalance"), "{t1}");
     // An interrupted sweep: killed once a cell has a
     // resume point; run again, the cell continues from it and ends as an
     // uninterrupted one.

@@ -5,6 +5,7 @@
 pub mod classifier;
 pub mod cluster;
 pub mod eval;
+pub mod paper;
 
 pub use classifier::{BehaviourClassifier, ClassifierConfig};
 pub use cluster::{ent, ent_paper, nmi};
