@@ -98,6 +98,10 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
         "{t1}"
     );
     assert!(!t1.contains("acgail") && t1.contains("imbalance"), "{t1}");
+    // Fig. 5 from the same sweep: the normalised task reward curves.
+    let (ok, log) = imitate(d, &["report", "--fig5", "sw", "--out", "fig5.png"]);
+    assert!(ok && log.contains("task reward of the experts"), "{log}");
+    assert!(std::fs::metadata(d.join("fig5.png")).unwrap().len() > 10_000);
     // An interrupted sweep: killed once a cell has a
     // resume point; run again, the cell continues from it and ends as an
     // uninterrupted one.
@@ -190,4 +194,33 @@ fn every_committed_spec_parses_and_expands() {
         }
     }
     assert!(n >= 1);
+}
+
+#[test]
+fn the_papers_figures_are_drawn_from_a_sweep() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    let spec = SPEC
+        .replace(r#"methods = ["gail", "ess-infogail"]"#, r#"methods = ["ess-infogail"]"#)
+        .replace("seeds = [0, 1]", "seeds = [0]")
+        + "\n[[variant]]\nname = \"l5\"\ndemos = { label_fraction = 0.05 }\n\n[[variant]]\nname = \"l20\"\ndemos = { label_fraction = 0.2 }\n";
+    std::fs::write(d.join("f.toml"), spec).unwrap();
+    let (ok, log) = imitate(d, &["sweep", "f.toml", "--dir", "f", "--jobs", "2"]);
+    assert!(ok, "{log}");
+    let (ok, log) = imitate(d, &["report", "--fig6", "f", "--out", "fig6.png"]);
+    assert!(ok, "{log}");
+    // One row per labeled fraction, each with its seed's Q^c accuracy.
+    assert!(
+        log.contains("| ess-infogail | 5% | 1 |") && log.contains("| ess-infogail | 20% | 1 |"),
+        "{log}"
+    );
+    assert!(std::fs::metadata(d.join("fig6.png")).unwrap().len() > 10_000);
+    // Fig. 5 needs the base variant; this sweep has none: a clear error.
+    let (ok, log) = imitate(d, &["report", "--fig5", "f", "--out", "fig5.png"]);
+    assert!(
+        !ok && log.contains("no finished cell of trajectory2d"),
+        "{log}"
+    );
+    let (ok, log) = imitate(d, &["report", "--fig6", "f"]);
+    assert!(!ok && log.contains("--out"), "{log}");
 }

@@ -61,6 +61,15 @@ fn classifier(d: &DemoSet) -> BehaviourClassifier {
 }
 
 fn final_nmi(algo: &str, seed: u64, d: &DemoSet, clf: &mut BehaviourClassifier) -> f64 {
+    final_summary(algo, seed, d, clf).eval.unwrap().nmi
+}
+
+fn final_summary(
+    algo: &str,
+    seed: u64,
+    d: &DemoSet,
+    clf: &mut BehaviourClassifier,
+) -> imitate::algos::TrainSummary {
     let (s, _) = train(
         &tiny(algo, seed),
         &make_env,
@@ -70,7 +79,7 @@ fn final_nmi(algo: &str, seed: u64, d: &DemoSet, clf: &mut BehaviourClassifier) 
         &mut |_| Ok(()),
     )
     .unwrap();
-    s.eval.unwrap().nmi
+    s
 }
 
 #[test]
@@ -88,10 +97,21 @@ fn classifier_separates_the_expert_modes() {
 fn labels_let_ess_infogail_separate_modes_that_gail_does_not() {
     let d = demos();
     let mut clf = classifier(&d);
-    let ess: Vec<f64> = (0..2)
-        .map(|s| final_nmi("ess-infogail", s, &d, &mut clf))
+    let ess_runs: Vec<_> = (0..2)
+        .map(|s| final_summary("ess-infogail", s, &d, &mut clf))
+        .collect();
+    let ess: Vec<f64> = ess_runs
+        .iter()
+        .map(|s| s.eval.as_ref().unwrap().nmi)
         .collect();
     let gail: Vec<f64> = (0..2).map(|s| final_nmi("gail", s, &d, &mut clf)).collect();
+    // Fig. 6's measure: the semi-supervised Q^c names the modes of unseen expert rows.
+    let qc: Vec<f64> = ess_runs
+        .iter()
+        .map(|s| s.qc_expert_accuracy.unwrap())
+        .collect();
+    eprintln!("Q^c accuracy on held-back expert rows {qc:?}");
+    assert!(qc.iter().all(|&a| a > 0.5), "{qc:?}");
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     eprintln!("NMI ess-infogail {ess:?}, gail {gail:?}");
     assert!(mean(&ess) > 0.6, "Ess-InfoGAIL NMI {ess:?}");

@@ -3,6 +3,7 @@
 pub mod demos;
 pub mod eval;
 pub mod expert;
+pub mod figures;
 pub mod plot;
 pub mod report;
 pub mod sweep;

@@ -29,7 +29,7 @@ pub struct Args {
 
 const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
-fn palette(i: usize) -> RGBColor {
+pub(crate) fn palette(i: usize) -> RGBColor {
     const C: [RGBColor; 8] = [
         RGBColor(214, 39, 40),
         RGBColor(44, 160, 44),
@@ -43,13 +43,13 @@ fn palette(i: usize) -> RGBColor {
     C[i % C.len()]
 }
 
-fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+pub(crate) fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("drawing failed: {e}")
 }
 
 /// Draws into a temporary `.png` beside `path` (plotters picks the format by
 /// extension) and renames it into place: a kill never leaves half a picture.
-fn draw_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+pub(crate) fn draw_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -175,11 +175,11 @@ fn draw_paths(
     Ok(())
 }
 
-type Chart<'a, 'b> =
+pub(crate) type Chart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// The legend box both figures use.
-fn draw_legend<'a>(chart: &mut Chart<'a, 'a>, font_size: u32) -> Result<()> {
+pub(crate) fn draw_legend<'a>(chart: &mut Chart<'a, 'a>, font_size: u32) -> Result<()> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.85))
@@ -267,9 +267,14 @@ fn curves(rd: &Path, out: &Path) -> Result<()> {
     })
 }
 
-pub fn run(a: Args, ui: &Ui) -> Result<()> {
+/// Makes the bundled font the one every figure draws with.
+pub(crate) fn register_font() -> Result<()> {
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-        .map_err(|_| anyhow!("bundled font is invalid"))?;
+        .map_err(|_| anyhow!("bundled font is invalid"))
+}
+
+pub fn run(a: Args, ui: &Ui) -> Result<()> {
+    register_font()?;
     let super::LoadedRun {
         dir: rd,
         cfg,

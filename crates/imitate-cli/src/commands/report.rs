@@ -11,13 +11,24 @@ use crate::ui::Ui;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Run directories (each with summary.json).
-    #[arg(required_unless_present = "table1")]
+    #[arg(required_unless_present_any = ["table1", "fig5", "fig6"])]
     pub runs: Vec<PathBuf>,
     /// Write the paper's Table 1 from a sweep directory (`imitate sweep
     /// experiments/table1.toml`): per env, every method's NMI and ENT beside
     /// the paper's, with the difference.
     #[arg(long, value_name = "SWEEP_DIR", conflicts_with = "runs")]
     pub table1: Option<PathBuf>,
+    /// Draw the paper's Fig. 5 (normalised task reward during training, per
+    /// method, on `--env`) from a sweep directory into `--out` (PNG).
+    #[arg(long, value_name = "SWEEP_DIR", conflicts_with_all = ["runs", "table1"], requires = "out")]
+    pub fig5: Option<PathBuf>,
+    /// Draw the paper's Fig. 6 (Q^c accuracy against labeled fraction) from a
+    /// sweep directory into `--out` (PNG); prints its table.
+    #[arg(long, value_name = "SWEEP_DIR", conflicts_with_all = ["runs", "table1", "fig5"], requires = "out")]
+    pub fig6: Option<PathBuf>,
+    /// The env of `--fig5` (default: the sweep's first).
+    #[arg(long)]
+    pub env: Option<String>,
     /// Write the table here (markdown) instead of stdout.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -166,6 +177,13 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     }
     if let Some(dir) = &a.table1 {
         return table1(&a, dir, ui);
+    }
+    let out = a.out.as_deref();
+    if let (Some(dir), Some(out)) = (&a.fig5, out) {
+        return super::figures::fig5(dir, a.env.as_deref(), out, ui);
+    }
+    if let (Some(dir), Some(out)) = (&a.fig6, out) {
+        return super::figures::fig6(dir, out, ui);
     }
     let mut by: BTreeMap<(String, String), Vec<TrainSummary>> = BTreeMap::new();
     let mut skipped = Vec::new();

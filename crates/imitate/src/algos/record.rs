@@ -192,6 +192,11 @@ pub struct TrainSummary {
     pub expert_ent: f64,
     /// Final `p(c)`.
     pub prior: Vec<f32>,
+    /// Accuracy of the final `Q^c` head on expert rows the learner never saw
+    /// (the held-back split; without one, the unlabeled rows), against their
+    /// true modes, code `j` taken as mode `j`: the paper's Fig. 6 measure.
+    /// `None` for methods without an unconditional `Q^c`.
+    pub qc_expert_accuracy: Option<f64>,
     /// Final evaluation.
     pub eval: Option<EvalResult>,
 }

@@ -211,6 +211,7 @@ pub fn train_from(
     summary.env_steps_per_s = summary.env_steps as f64 / summary.wall_s;
     let learner = trainer.into_learner();
     summary.prior = learner.latent.probs();
+    summary.qc_expert_accuracy = qc_expert_accuracy(&learner, demos);
     if let Some(rd) = run {
         learner.to_store(cfg)?.save(&rd.checkpoint("final"))?;
         rd.write_summary(&summary)?;
@@ -221,6 +222,44 @@ pub fn train_from(
         }
     }
     Ok((summary, learner))
+}
+
+/// See [`TrainSummary::qc_expert_accuracy`].
+pub fn qc_expert_accuracy(learner: &Learner, demos: &DemoSet) -> Option<f64> {
+    use crate::data::Split;
+    let disc = learner.disc.as_ref()?;
+    let d = &demos.data;
+    if disc.qc.is_none() || disc.body.input_dim() != d.obs_dim + d.act_dim {
+        return None;
+    }
+    let known = |i: &usize| d.mode[*i] >= 0;
+    let mut rows: Vec<usize> = (0..d.len())
+        .filter(|&i| d.split[i] == Split::HeldBack as u8)
+        .filter(known)
+        .collect();
+    if rows.is_empty() {
+        rows = (0..d.len())
+            .filter(|&i| d.split[i] == Split::Unlabeled as u8)
+            .filter(known)
+            .collect();
+    }
+    if rows.is_empty() {
+        return None;
+    }
+    let sel = d.select(&rows);
+    // [n, obs + act]
+    let x = super::expert_data::pairs(&sel.obs, &sel.actions, d.obs_dim, d.act_dim, None);
+    let w = d.obs_dim + d.act_dim;
+    let mut pass = super::discriminator::DiscPass::default();
+    let mut hits = 0usize;
+    for (chunk, modes) in x.chunks(4096 * w).zip(sel.mode.chunks(4096)) {
+        disc.forward(chunk, modes.len(), &mut pass);
+        let k = pass.qc().len() / modes.len();
+        for (logits, &m) in pass.qc().chunks_exact(k).zip(modes) {
+            hits += (crate::metrics::classifier::argmax(logits) as i64 == m) as usize;
+        }
+    }
+    Some(hits as f64 / rows.len() as f64)
 }
 
 /// A new run's inputs; [`start_run`] checks them all before it writes anything.

@@ -255,3 +255,75 @@ pub fn evaluate(
         counts,
     })
 }
+
+/// Per mode, the mean episode return of the mode's evaluation reward when
+/// `act(obs, mode, rng, action)` chooses the actions (an expert, a random
+/// policy), over `episodes` episodes per mode: the ends between which the
+/// paper's Fig. 5 normalises the task reward.
+pub fn mode_returns(
+    env: &mut dyn Env,
+    act: &mut dyn FnMut(&[f32], usize, &mut crate::rng::Rng, &mut [f32]),
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<f64>> {
+    let spec = env.spec().clone();
+    let mut rng = seeded(seed);
+    let (mut obs, mut a) = (vec![0.0; spec.obs_dim], vec![0.0; spec.act_dim]);
+    let mut out = Vec::with_capacity(spec.num_modes);
+    for mode in 0..spec.num_modes {
+        let mut total = 0.0f64;
+        for e in 0..episodes.max(1) {
+            env.reset(
+                child_seed(seed, (mode * episodes + e) as u64),
+                Some(mode),
+                &mut obs,
+            );
+            loop {
+                act(&obs, mode, &mut rng, &mut a);
+                let r = env.step(&a, &mut obs);
+                if let Some(err) = env.take_error() {
+                    return Err(err);
+                }
+                total += f64::from(r.eval_reward);
+                if r.done() {
+                    break;
+                }
+            }
+        }
+        out.push(total / episodes.max(1) as f64);
+    }
+    Ok(out)
+}
+
+/// `(r − random) / (expert − random)`: 0 is a random policy, 1 the experts.
+pub fn normalized(r: f64, random: f64, expert: f64) -> f64 {
+    (r - random) / (expert - random)
+}
+
+#[cfg(test)]
+mod reference_tests {
+    use super::*;
+
+    #[test]
+    fn the_scripted_expert_beats_a_random_policy_on_every_mode() {
+        let mut env = crate::env::make("trajectory2d", None).unwrap();
+        let mut ex = crate::env::make_expert(env.spec()).unwrap();
+        let expert =
+            mode_returns(env.as_mut(), &mut |o, m, r, a| ex.act(o, m, r, a), 3, 1).unwrap();
+        let random = mode_returns(
+            env.as_mut(),
+            &mut |_, _, r, a| {
+                a.iter_mut()
+                    .for_each(|x| *x = crate::rng::uniform(r, -1.0, 1.0))
+            },
+            3,
+            1,
+        )
+        .unwrap();
+        assert_eq!(expert.len(), 4);
+        for (e, r) in expert.iter().zip(&random) {
+            assert!(e > r, "expert {expert:?} random {random:?}");
+            assert!((normalized(*e, *r, *e) - 1.0).abs() < 1e-12 && normalized(*r, *r, *e) == 0.0);
+        }
+    }
+}

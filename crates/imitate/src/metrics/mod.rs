@@ -9,4 +9,6 @@ pub mod paper;
 
 pub use classifier::{BehaviourClassifier, ClassifierConfig};
 pub use cluster::{ent, ent_paper, nmi};
-pub use eval::{evaluate, EvalConfig, EvalResult, EvalRollouts, MetricProtocol};
+pub use eval::{
+    evaluate, mode_returns, normalized, EvalConfig, EvalResult, EvalRollouts, MetricProtocol,
+};
