@@ -21,39 +21,16 @@ pub struct PolicyCore {
     cfg: TrainConfig,
 }
 
-/// The env's sizes: `env_spec.json` of the run, or (runs written before
-/// that file existed) the registry's env of the config.
-fn run_spec(dir: &RunDir, cfg: &TrainConfig) -> imitate::Result<EnvSpec> {
-    if let Some(spec) = dir.read_spec()? {
-        return Ok(spec);
-    }
-    let make = imitate::env::factory(&cfg.env, &cfg.env_params)?;
-    Ok(make()?.spec().clone())
-}
-
 #[pymethods]
 impl PolicyCore {
     /// Loads checkpoint `checkpoint` (default `final`) of the run in `run_dir`.
     #[staticmethod]
     #[pyo3(signature = (run_dir, checkpoint="final"))]
     fn load(run_dir: PathBuf, checkpoint: &str) -> PyResult<Self> {
-        let load = || -> imitate::Result<Self> {
-            let dir = RunDir::open(&run_dir)?;
-            let cfg = TrainConfig::from_run(&dir)?;
-            let spec = run_spec(&dir, &cfg)?;
-            let ck = dir.checkpoint(checkpoint);
-            let store = TensorStore::load(&ck)?;
-            let mut learner = Learner::new(
-                &cfg,
-                spec.obs_dim,
-                spec.act_dim,
-                spec.num_modes,
-                &mut imitate::rng::seeded(0),
-            )?;
-            learner.load(&store)?;
-            Ok(PolicyCore { learner, spec, cfg })
-        };
-        load().map_err(py_err)
+        let dir = RunDir::open(&run_dir).map_err(py_err)?;
+        let (cfg, spec, learner) =
+            imitate::algos::learner::load_run(&dir, checkpoint).map_err(py_err)?;
+        Ok(PolicyCore { learner, spec, cfg })
     }
 
     /// Actions `[n, act_dim]` in [-1, 1] (float32 bytes) for observations

@@ -87,25 +87,9 @@ pub struct LoadedRun {
 pub fn load_run(run_dir: &std::path::Path, checkpoint: &str) -> Result<LoadedRun> {
     use anyhow::Context;
     let dir = imitate::experiment::RunDir::open(run_dir)?;
-    let cfg = imitate::algos::TrainConfig::from_run(&dir)?;
+    let (cfg, spec, learner) = imitate::algos::learner::load_run(&dir, checkpoint)
+        .with_context(|| format!("loading checkpoint {checkpoint} of {}", run_dir.display()))?;
     let make = imitate::env::factory(&cfg.env, &cfg.env_params)?;
-    let spec = make()?.spec().clone();
-    let ck = dir.checkpoint(checkpoint);
-    let store = imitate::nn::TensorStore::load(&ck)
-        .with_context(|| format!("loading checkpoint {}", ck.display()))?;
-    let mut learner = imitate::algos::Learner::new(
-        &cfg,
-        spec.obs_dim,
-        spec.act_dim,
-        spec.num_modes,
-        &mut imitate::rng::seeded(0),
-    )?;
-    learner.load(&store).with_context(|| {
-        format!(
-            "checkpoint {} does not match the run's config",
-            ck.display()
-        )
-    })?;
     let classifier = imitate::metrics::BehaviourClassifier::load(&dir.checkpoint("classifier"))
         .context("loading the run's behaviour classifier")?;
     Ok(LoadedRun {

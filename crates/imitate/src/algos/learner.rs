@@ -116,3 +116,33 @@ impl Learner {
         Ok(())
     }
 }
+
+/// The config, env sizes and networks of checkpoint `checkpoint` of the run in
+/// `dir`. The sizes come from the run's `env_spec.json` (a run on an env the
+/// registry does not know, such as a Python env, loads too), or, for runs
+/// written before that file, from the registry's env of the config.
+pub fn load_run(
+    dir: &crate::experiment::RunDir,
+    checkpoint: &str,
+) -> Result<(TrainConfig, crate::env::EnvSpec, Learner)> {
+    let cfg = TrainConfig::from_run(dir)?;
+    let spec = match dir.read_spec()? {
+        Some(spec) => spec,
+        None => crate::env::factory(&cfg.env, &cfg.env_params)?()?
+            .spec()
+            .clone(),
+    };
+    let ck = dir.checkpoint(checkpoint);
+    let store = TensorStore::load(&ck)?;
+    let mut learner = Learner::new(
+        &cfg,
+        spec.obs_dim,
+        spec.act_dim,
+        spec.num_modes,
+        &mut crate::rng::seeded(0),
+    )?;
+    learner
+        .load(&store)
+        .map_err(|e| Error::format(&ck, format!("does not match the run's config: {e}")))?;
+    Ok((cfg, spec, learner))
+}

@@ -256,13 +256,16 @@ pub fn evaluate(
     })
 }
 
+/// Chooses an action: `(obs, mode, rng, action)`.
+pub type ActFn<'a> = dyn FnMut(&[f32], usize, &mut crate::rng::Rng, &mut [f32]) + 'a;
+
 /// Per mode, the mean episode return of the mode's evaluation reward when
 /// `act(obs, mode, rng, action)` chooses the actions (an expert, a random
 /// policy), over `episodes` episodes per mode: the ends between which the
 /// paper's Fig. 5 normalises the task reward.
 pub fn mode_returns(
     env: &mut dyn Env,
-    act: &mut dyn FnMut(&[f32], usize, &mut crate::rng::Rng, &mut [f32]),
+    act: &mut ActFn,
     episodes: usize,
     seed: u64,
 ) -> Result<Vec<f64>> {
