@@ -223,4 +223,28 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
     );
     let (ok, log) = imitate(d, &["report", "--fig6", "f"]);
     assert!(!ok && log.contains("--out"), "{log}");
+    // Table 2: a row per imbalance and method, beside the paper's figures.
+    let spec = SPEC.replace(r#"methods = ["gail", "ess-infogail"]"#, r#"methods = ["infogail", "ess-infogail"]"#)
+        .replace("seeds = [0, 1]", "seeds = [0]")
+        + "\n[[variant]]\nname = \"imb20\"\ndemos = { imbalance = 20.0 }\n\n[[variant]]\nname = \"imb100\"\ndemos = { imbalance = 100.0 }\n";
+    std::fs::write(d.join("t2.toml"), spec).unwrap();
+    let (ok, log) = imitate(d, &["sweep", "t2.toml", "--dir", "t2", "--jobs", "2"]);
+    assert!(ok, "{log}");
+    let (ok, t2) = imitate(d, &["report", "--table2", "t2"]);
+    assert!(ok, "{t2}");
+    let row = |l: &str| {
+        t2.lines()
+            .find(|x| x.starts_with(&format!("| {l} |")))
+            .unwrap_or_default()
+            .to_string()
+    };
+    assert!(
+        row("20 · infogail").contains("| 1/1 |") && row("20 · infogail").contains("| 0.328 |"),
+        "{t2}"
+    );
+    assert!(
+        row("100 · ess-infogail").contains("| 0.662 |")
+            && row("100 · ess-infogail").contains("| 0.587 |"),
+        "{t2}"
+    );
 }
