@@ -73,6 +73,19 @@ fn demos_train_eval_round_trip() {
     assert!(lens.iter().all(|&l| l > 0.0), "{lens:?}");
     let saved: Vec<Vec<f64>> = serde_json::from_value(eval["counts"].clone()).unwrap();
     assert_eq!(counts, saved);
+    // The normalised task reward per mode: 0 a random policy, 1 the experts.
+    let norm: Vec<f64> =
+        serde_json::from_value(eval["normalized_task_reward_per_mode"].clone()).unwrap();
+    let per: Vec<f64> = serde_json::from_value(eval["task_reward_per_mode"].clone()).unwrap();
+    let (ex_r, rnd): (Vec<f64>, Vec<f64>) = (
+        serde_json::from_value(eval["references"]["expert"].clone()).unwrap(),
+        serde_json::from_value(eval["references"]["random"].clone()).unwrap(),
+    );
+    for j in 0..4 {
+        assert!(ex_r[j] > rnd[j], "expert {ex_r:?} random {rnd:?}");
+        assert!((norm[j] - (per[j] - rnd[j]) / (ex_r[j] - rnd[j])).abs() < 1e-9);
+    }
+    assert!(log.contains("normalised task reward per mode"), "{log}");
     let nmi = imitate::metrics::nmi(&counts);
     assert!(
         (nmi - eval["nmi"].as_f64().unwrap()).abs() < 1e-12,

@@ -61,7 +61,20 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         a.seed,
         Some(&mut kept),
     )?;
-    imitate::files::write_atomic(&json, serde_json::to_string_pretty(&res)?.as_bytes())?;
+    // The normalised task reward per mode: 0 a random policy, 1 the experts
+    // of the demonstrations (both rolled out here).
+    let mut out = serde_json::to_value(&res)?;
+    let refs = imitate::metrics::References::measure(make()?.as_mut(), None, 10, a.seed);
+    let normalized = match refs {
+        Ok(r) => {
+            let n = r.per_mode(&res.task_reward_per_mode);
+            out["normalized_task_reward_per_mode"] = serde_json::to_value(&n)?;
+            out["references"] = serde_json::to_value(&r)?;
+            format!("normalised task reward per mode {:?}", round2(&n))
+        }
+        Err(e) => format!("no normalised task reward: {e}"),
+    };
+    imitate::files::write_atomic(&json, serde_json::to_string_pretty(&out)?.as_bytes())?;
     kept.save(&export, &spec.id)?;
     ui.info(format!(
         "{}: NMI {:.3}  ENT {:.3}  task reward {:.2} ({}) in {:.1}s",
@@ -72,6 +85,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         super::per_mode(&res),
         t.elapsed().as_secs_f64()
     ));
+    ui.info(normalized);
     ui.info(format!(
         "count matrix (rows: code, cols: classified mode): {:?}",
         res.counts
@@ -82,4 +96,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         export.display()
     ));
     Ok(())
+}
+
+fn round2(v: &[f64]) -> Vec<f64> {
+    v.iter().map(|x| (x * 100.0).round() / 100.0).collect()
 }

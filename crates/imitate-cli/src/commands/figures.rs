@@ -133,23 +133,15 @@ pub fn fig5(dir: &Path, env: Option<&str>, out: &Path, ui: &Ui) -> Result<()> {
     let run = imitate::experiment::RunDir::open(&first.dir)?;
     let cfg = imitate::algos::TrainConfig::from_run(&run)?;
     let mut e = imitate::env::factory(&cfg.env, &cfg.env_params)?()?;
-    let spec_e = e.spec().clone();
-    let mut ex = imitate::rl::expert::demonstrator(&spec_e, first.demo_params.experts.as_deref())?;
-    let expert =
-        imitate::metrics::mode_returns(e.as_mut(), &mut |o, m, r, a| ex.act(o, m, r, a), 10, 7)?;
-    let random = imitate::metrics::mode_returns(
+    let refs = imitate::metrics::References::measure(
         e.as_mut(),
-        &mut |_, _, r, a| {
-            a.iter_mut()
-                .for_each(|x| *x = imitate::rng::uniform(r, -1.0, 1.0))
-        },
+        first.demo_params.experts.as_deref(),
         10,
         7,
     )?;
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let (re, rr) = (mean(&expert), mean(&random));
     ui.info(format!(
-        "{env}: task reward of the experts {re:.2} (per mode {expert:.2?}), of a random policy {rr:.2}"
+        "{env}: task reward per mode of the experts {:.2?}, of a random policy {:.2?}",
+        refs.expert, refs.random
     ));
     let mut curves = Vec::new();
     for m in &spec.methods {
@@ -165,7 +157,7 @@ pub fn fig5(dir: &Path, env: Option<&str>, out: &Path, ui: &Ui) -> Result<()> {
             for row in rows.iter().filter(|row| row[r].is_finite()) {
                 at.entry(row[s] as usize)
                     .or_default()
-                    .push(imitate::metrics::normalized(row[r], rr, re));
+                    .push(refs.mean(row[r]));
             }
         }
         if at.is_empty() {

@@ -303,6 +303,55 @@ pub fn normalized(r: f64, random: f64, expert: f64) -> f64 {
     (r - random) / (expert - random)
 }
 
+/// The two ends of the normalised task reward, per mode: the experts that
+/// make the env's demonstrations (acting as they do there) and a uniform
+/// random policy.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct References {
+    /// Per-mode mean episode return of the experts.
+    pub expert: Vec<f64>,
+    /// Per-mode mean episode return of a uniform random policy in [-1, 1].
+    pub random: Vec<f64>,
+}
+
+impl References {
+    /// Rolls both out on `env`, `episodes` per mode; `experts`: their folder
+    /// (default: the env's, see [`crate::rl::expert::demonstrator`]).
+    pub fn measure(
+        env: &mut dyn Env,
+        experts: Option<&std::path::Path>,
+        episodes: usize,
+        seed: u64,
+    ) -> Result<Self> {
+        let spec = env.spec().clone();
+        let mut ex = crate::rl::expert::demonstrator(&spec, experts)?;
+        let expert = mode_returns(env, &mut |o, m, r, a| ex.act(o, m, r, a), episodes, seed)?;
+        let random = mode_returns(
+            env,
+            &mut |_, _, r, a| {
+                a.iter_mut()
+                    .for_each(|x| *x = crate::rng::uniform(r, -1.0, 1.0))
+            },
+            episodes,
+            seed,
+        )?;
+        Ok(References { expert, random })
+    }
+
+    /// Per-mode normalised task reward of per-mode returns `per_mode`.
+    pub fn per_mode(&self, per_mode: &[f64]) -> Vec<f64> {
+        (per_mode.iter().zip(self.random.iter().zip(&self.expert)))
+            .map(|(&r, (&lo, &hi))| normalized(r, lo, hi))
+            .collect()
+    }
+
+    /// Normalised task reward of the mean over modes (the evaluation's `task_reward`).
+    pub fn mean(&self, task_reward: f64) -> f64 {
+        let m = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        normalized(task_reward, m(&self.random), m(&self.expert))
+    }
+}
+
 #[cfg(test)]
 mod reference_tests {
     use super::*;

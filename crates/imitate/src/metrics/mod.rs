@@ -11,4 +11,5 @@ pub use classifier::{BehaviourClassifier, ClassifierConfig};
 pub use cluster::{ent, ent_paper, nmi};
 pub use eval::{
     evaluate, mode_returns, normalized, EvalConfig, EvalResult, EvalRollouts, MetricProtocol,
+    References,
 };
