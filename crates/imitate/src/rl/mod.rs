@@ -7,6 +7,7 @@ pub mod normalize;
 pub mod policy;
 pub mod ppo;
 pub mod rollout;
+pub mod sac;
 pub mod sanity;
 
 pub use latent::{LatentSpace, SkillPrior};

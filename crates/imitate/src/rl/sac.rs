@@ -1,0 +1,784 @@
+//! Soft actor-critic (Haarnoja et al. 2018, twin critics, automatic entropy
+//! tuning), the authors' choice for training the per-mode experts.
+//!
+//! The actor is a trunk `[obs] -> [hidden]` with two linear heads, the mean
+//! `μ` and the log standard deviation of a Gaussian whose sample is squashed
+//! by tanh: `a = tanh(μ + σ ε)`. Trunk + mean head are exactly a
+//! [`GaussianPolicy`] net (`[obs, hidden…, act]`, ReLU by default), which is how a SAC
+//! expert is stored and replayed: demonstrations act with `tanh(μ)` plus the
+//! authors' noise, as for PPO experts.
+//!
+//! The actor's gradient runs through the critics' *input*: `∂Q/∂a` comes from
+//! the critic's backward pass ([`Mlp::backward`]'s `dx`), then through the
+//! tanh squash and the reparameterised sample (see [`Sac::actor_step`]); a
+//! test checks it against finite differences of the loss.
+
+use serde::{Deserialize, Serialize};
+
+use super::policy::{GaussianPolicy, PolicyConfig, Squash};
+use crate::error::Result;
+use crate::nn::{Activation, Adam, AdamConfig, Init, Mlp, MlpCache, MlpConfig};
+use crate::rng::{normal, Rng};
+
+/// log σ is kept in this range (as Stable-Baselines3 does).
+const LOG_STD_MIN: f32 = -20.0;
+const LOG_STD_MAX: f32 = 2.0;
+/// Keeps `log(1 - tanh²)` finite at saturation.
+const SQUASH_EPS: f32 = 1e-6;
+
+/// SAC's settings (defaults: the authors' expert training, which are SB3's).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SacConfig {
+    /// Hidden widths of the actor's trunk and of each critic.
+    pub hidden: Vec<usize>,
+    /// Their non-linearity.
+    pub activation: Activation,
+    /// Adam learning rate of actor, critics and temperature.
+    pub lr: f32,
+    /// Transitions per gradient step.
+    pub batch: usize,
+    /// Discount.
+    pub gamma: f32,
+    /// Polyak rate of the target critics.
+    pub tau: f32,
+    /// Replay capacity (transitions).
+    pub buffer: usize,
+    /// Env steps with uniform random actions before the actor acts.
+    pub start_steps: usize,
+    /// Gradient steps begin after this many env steps.
+    pub learning_starts: usize,
+    /// Target entropy (`None`: `-act_dim`).
+    pub target_entropy: Option<f32>,
+    /// Initial temperature α.
+    pub init_alpha: f32,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        SacConfig {
+            hidden: vec![256, 256],
+            activation: Activation::Relu,
+            lr: 3e-4,
+            batch: 256,
+            gamma: 0.99,
+            tau: 5e-3,
+            buffer: 1_000_000,
+            start_steps: 10_000,
+            learning_starts: 10_000,
+            target_entropy: None,
+            init_alpha: 1.0,
+        }
+    }
+}
+
+impl SacConfig {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<()> {
+        crate::error::widths("sac.hidden", &self.hidden)?;
+        crate::error::positive("sac.lr", self.lr as f64)?;
+        crate::error::at_least("sac.batch", self.batch, 1)?;
+        crate::error::within("sac.gamma", self.gamma as f64, 0.0, 1.0)?;
+        crate::error::within("sac.tau", self.tau as f64, 0.0, 1.0)?;
+        crate::error::at_least("sac.buffer", self.buffer, self.batch)?;
+        crate::error::positive("sac.init_alpha", self.init_alpha as f64)
+    }
+}
+
+/// Transitions for off-policy learning (a ring of `capacity` rows).
+pub struct Replay {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    /// `[cap, obs]`
+    obs: Vec<f32>,
+    /// `[cap, act]`
+    act: Vec<f32>,
+    /// `[cap]`
+    rew: Vec<f32>,
+    /// `[cap, obs]`
+    next_obs: Vec<f32>,
+    /// `[cap]`: 1 where the episode ended in a terminal state (no bootstrap).
+    terminal: Vec<f32>,
+}
+
+/// A sampled minibatch.
+#[derive(Default)]
+pub struct Batch {
+    /// `[b, obs]`
+    pub obs: Vec<f32>,
+    /// `[b, act]`
+    pub act: Vec<f32>,
+    /// `[b]`
+    pub rew: Vec<f32>,
+    /// `[b, obs]`
+    pub next_obs: Vec<f32>,
+    /// `[b]`
+    pub terminal: Vec<f32>,
+}
+
+impl Replay {
+    /// An empty buffer.
+    pub fn new(obs_dim: usize, act_dim: usize, capacity: usize) -> Self {
+        Replay {
+            obs_dim,
+            act_dim,
+            capacity,
+            len: 0,
+            next: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            act: vec![0.0; capacity * act_dim],
+            rew: vec![0.0; capacity],
+            next_obs: vec![0.0; capacity * obs_dim],
+            terminal: vec![0.0; capacity],
+        }
+    }
+    /// Rows held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    /// Whether nothing is held.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    /// Adds one transition (replacing the oldest when full).
+    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], terminal: bool) {
+        let (d, a, i) = (self.obs_dim, self.act_dim, self.next);
+        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
+        self.act[i * a..(i + 1) * a].copy_from_slice(act);
+        self.rew[i] = rew;
+        self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
+        self.terminal[i] = f32::from(u8::from(terminal));
+        self.next = (i + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+    /// `b` rows drawn uniformly with replacement into `out`.
+    pub fn sample(&self, b: usize, rng: &mut Rng, out: &mut Batch) {
+        use rand::Rng as _;
+        let (d, a) = (self.obs_dim, self.act_dim);
+        out.obs.clear();
+        out.act.clear();
+        out.rew.clear();
+        out.next_obs.clear();
+        out.terminal.clear();
+        for _ in 0..b {
+            let i = rng.gen_range(0..self.len);
+            out.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
+            out.act.extend_from_slice(&self.act[i * a..(i + 1) * a]);
+            out.rew.push(self.rew[i]);
+            out.next_obs
+                .extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
+            out.terminal.push(self.terminal[i]);
+        }
+    }
+}
+
+/// One squashed-Gaussian sample of the actor for a batch, with what its
+/// backward pass needs.
+#[derive(Default)]
+struct Sample {
+    /// `[b, act]` standard normal noise.
+    eps: Vec<f32>,
+    /// `[b, act]` log σ after the clamp.
+    log_std: Vec<f32>,
+    /// `[b, act]` whether log σ was clamped (no gradient there).
+    clamped: Vec<bool>,
+    /// `[b, act]` `tanh(μ + σ ε)`.
+    a: Vec<f32>,
+    /// `[b]` log π(a|s), tanh correction included.
+    logp: Vec<f32>,
+}
+
+/// What one gradient step measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SacStats {
+    /// Mean squared TD error of the first critic.
+    pub critic_loss: f32,
+    /// `E[α log π − min Q]`.
+    pub actor_loss: f32,
+    /// Temperature α.
+    pub alpha: f32,
+    /// `-E[log π]`.
+    pub entropy: f32,
+}
+
+/// The actor, the twin critics with their targets, the temperature, and
+/// their optimisers.
+pub struct Sac {
+    /// Settings.
+    pub config: SacConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    /// `[obs] -> [hidden]`, the activation throughout.
+    pub trunk: Mlp,
+    /// `[hidden] -> [act]`: μ.
+    pub mu: Mlp,
+    /// `[hidden] -> [act]`: log σ (before the clamp).
+    pub log_std: Mlp,
+    /// `[obs + act] -> [1]`.
+    pub q1: Mlp,
+    /// `[obs + act] -> [1]`.
+    pub q2: Mlp,
+    q1_target: Vec<f32>,
+    q2_target: Vec<f32>,
+    /// log α.
+    pub log_alpha: f32,
+    opt: [Adam; 5],
+    alpha_opt: Adam,
+    caches: [MlpCache; 5],
+}
+
+impl Sac {
+    /// Fresh networks (critic targets equal to the critics).
+    pub fn new(obs_dim: usize, act_dim: usize, config: SacConfig, rng: &mut Rng) -> Result<Self> {
+        config.validate()?;
+        let h = *config.hidden.last().expect("validated: at least one width");
+        let act = config.activation;
+        let relu = |input: usize, hidden: &[usize], out: usize| {
+            MlpConfig::new(input, hidden, out, act).with_init(Init::Uniform)
+        };
+        let trunk_hidden = &config.hidden[..config.hidden.len() - 1];
+        let trunk = Mlp::new(relu(obs_dim, trunk_hidden, h).with_output(act), rng)?;
+        let mu = Mlp::new(relu(h, &[], act_dim), rng)?;
+        let log_std = Mlp::new(relu(h, &[], act_dim), rng)?;
+        let q1 = Mlp::new(relu(obs_dim + act_dim, &config.hidden, 1), rng)?;
+        let q2 = Mlp::new(relu(obs_dim + act_dim, &config.hidden, 1), rng)?;
+        let adam = |n: usize| Adam::new(AdamConfig::lr(config.lr), n);
+        Ok(Sac {
+            opt: [
+                adam(trunk.num_params()),
+                adam(mu.num_params()),
+                adam(log_std.num_params()),
+                adam(q1.num_params()),
+                adam(q2.num_params()),
+            ],
+            alpha_opt: adam(1),
+            q1_target: q1.params.clone(),
+            q2_target: q2.params.clone(),
+            log_alpha: config.init_alpha.ln(),
+            trunk,
+            mu,
+            log_std,
+            q1,
+            q2,
+            obs_dim,
+            act_dim,
+            config,
+            caches: Default::default(),
+        })
+    }
+
+    fn target_entropy(&self) -> f32 {
+        self.config.target_entropy.unwrap_or(-(self.act_dim as f32))
+    }
+
+    /// Runs the actor on `obs: [b, obs]` and samples (ε drawn from `rng`, or
+    /// given in `eps` when not empty); caches stay for [`Sac::actor_step`].
+    fn sample(&mut self, obs: &[f32], b: usize, rng: &mut Rng, s: &mut Sample) {
+        let a = self.act_dim;
+        let [ct, cm, cs, ..] = &mut self.caches;
+        let h = self.trunk.forward(obs, b, ct);
+        let mu = self.mu.forward(h, b, cm).to_vec();
+        let ls = self.log_std.forward(h, b, cs);
+        if s.eps.len() != b * a {
+            s.eps = (0..b * a).map(|_| normal(rng)).collect();
+        }
+        s.log_std.clear();
+        s.clamped.clear();
+        s.a.clear();
+        s.logp.clear();
+        for i in 0..b {
+            let mut lp = 0.0f32;
+            for j in 0..a {
+                let k = i * a + j;
+                let l = ls[k].clamp(LOG_STD_MIN, LOG_STD_MAX);
+                s.clamped.push(l != ls[k]);
+                s.log_std.push(l);
+                let e = s.eps[k];
+                let act = (mu[k] + l.exp() * e).tanh();
+                s.a.push(act);
+                lp += -0.5 * e * e
+                    - l
+                    - 0.5 * (2.0 * std::f32::consts::PI).ln()
+                    - (1.0 - act * act + SQUASH_EPS).ln();
+            }
+            s.logp.push(lp);
+        }
+    }
+
+    /// Actions for `obs: [b, obs]`: `tanh(μ)` when `deterministic`, else a sample.
+    pub fn act(
+        &mut self,
+        obs: &[f32],
+        b: usize,
+        deterministic: bool,
+        rng: &mut Rng,
+        out: &mut [f32],
+    ) {
+        if deterministic {
+            let [ct, cm, ..] = &mut self.caches;
+            let h = self.trunk.forward(obs, b, ct);
+            let mu = self.mu.forward(h, b, cm);
+            out.iter_mut().zip(mu).for_each(|(o, m)| *o = m.tanh());
+        } else {
+            let mut s = Sample::default();
+            self.sample(obs, b, rng, &mut s);
+            out.copy_from_slice(&s.a);
+        }
+    }
+
+    /// `[b, obs + act]` critic inputs.
+    fn pairs(&self, obs: &[f32], act: &[f32], b: usize) -> Vec<f32> {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        let mut x = Vec::with_capacity(b * (d + a));
+        for i in 0..b {
+            x.extend_from_slice(&obs[i * d..(i + 1) * d]);
+            x.extend_from_slice(&act[i * a..(i + 1) * a]);
+        }
+        x
+    }
+
+    /// One gradient step of the critics, the actor and the temperature, then
+    /// the target update.
+    pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> SacStats {
+        let b = batch.rew.len();
+        let alpha = self.log_alpha.exp();
+        // Targets: y = r + γ (1 − terminal) (min Q'(s', a') − α log π(a'|s')), a' ~ π(s').
+        let mut s = Sample::default();
+        self.sample(&batch.next_obs, b, rng, &mut s);
+        let x_next = self.pairs(&batch.next_obs, &s.a, b);
+        let mut target = self.q1.clone();
+        target.params.copy_from_slice(&self.q1_target);
+        let mut c = MlpCache::default();
+        let t1 = target.forward(&x_next, b, &mut c).to_vec();
+        target.params.copy_from_slice(&self.q2_target);
+        let t2 = target.forward(&x_next, b, &mut c);
+        let y: Vec<f32> = (0..b)
+            .map(|i| {
+                let soft = t1[i].min(t2[i]) - alpha * s.logp[i];
+                batch.rew[i] + self.config.gamma * (1.0 - batch.terminal[i]) * soft
+            })
+            .collect();
+        // Critics: mean (Q_k(s, a) − y)².
+        let x = self.pairs(&batch.obs, &batch.act, b);
+        let mut critic_loss = 0.0;
+        let [_, _, _, o1, o2] = &mut self.opt;
+        let [_, _, _, c1, c2] = &mut self.caches;
+        for (k, (net, opt, cache)) in [(&mut self.q1, o1, c1), (&mut self.q2, o2, c2)]
+            .into_iter()
+            .enumerate()
+        {
+            let q = net.forward(&x, b, cache);
+            let dy: Vec<f32> = q
+                .iter()
+                .zip(&y)
+                .map(|(q, y)| 2.0 * (q - y) / b as f32)
+                .collect();
+            if k == 0 {
+                critic_loss =
+                    q.iter().zip(&y).map(|(q, y)| (q - y).powi(2)).sum::<f32>() / b as f32;
+            }
+            let mut g = net.zero_grads();
+            net.backward(cache, &dy, &mut g, None);
+            opt.step(&mut net.params, &g);
+        }
+        // Actor and temperature.
+        let mut s = Sample::default();
+        self.sample(&batch.obs, b, rng, &mut s);
+        let actor_loss = self.actor_step(&batch.obs, b, &mut s, alpha);
+        let mean_logp = s.logp.iter().sum::<f32>() / b as f32;
+        let g_alpha = -(mean_logp + self.target_entropy());
+        let mut la = [self.log_alpha];
+        self.alpha_opt.step(&mut la, &[g_alpha]);
+        self.log_alpha = la[0];
+        // Polyak averaging of the targets.
+        let tau = self.config.tau;
+        for (t, p) in self.q1_target.iter_mut().zip(&self.q1.params) {
+            *t += tau * (p - *t);
+        }
+        for (t, p) in self.q2_target.iter_mut().zip(&self.q2.params) {
+            *t += tau * (p - *t);
+        }
+        SacStats {
+            critic_loss,
+            actor_loss,
+            alpha: self.log_alpha.exp(),
+            entropy: -mean_logp,
+        }
+    }
+
+    /// The actor's loss `E[α log π(a|s) − min(Q1, Q2)(s, a)]` for the sample
+    /// `s` (the actor's caches hold its forward pass); with `apply`, its
+    /// gradient is computed and an Adam step taken. Returns the loss.
+    ///
+    /// Per row and action dimension, with `u = μ + σ ε`, `a = tanh u`:
+    /// `∂L/∂u = (α ∂log π/∂u + ∂L/∂a (1 − a²))`, where the tanh correction
+    /// `−log(1 − a² + ε₀)` gives `∂log π/∂u = 2a(1 − a²)/(1 − a² + ε₀)` and
+    /// `∂L/∂a = −∂Q_min/∂a / b` comes from the chosen critic's input gradient;
+    /// then `∂L/∂μ = ∂L/∂u` and `∂L/∂log σ = ∂L/∂u · σ ε − α / b` (zero where clamped).
+    fn actor_step(&mut self, obs: &[f32], b: usize, s: &mut Sample, alpha: f32) -> f32 {
+        let (loss, g) = self.actor_grads(obs, b, s, alpha, true);
+        if let Some([g_t, g_mu, g_ls]) = g {
+            self.opt[0].step(&mut self.trunk.params, &g_t);
+            self.opt[1].step(&mut self.mu.params, &g_mu);
+            self.opt[2].step(&mut self.log_std.params, &g_ls);
+        }
+        loss
+    }
+
+    /// The actor's loss and (with `grads`) its gradients for trunk, μ head
+    /// and log σ head; see [`Sac::actor_step`].
+    fn actor_grads(
+        &mut self,
+        obs: &[f32],
+        b: usize,
+        s: &mut Sample,
+        alpha: f32,
+        grads: bool,
+    ) -> (f32, Option<[Vec<f32>; 3]>) {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        let x = self.pairs(obs, &s.a, b);
+        let mut c1 = MlpCache::default();
+        let mut c2 = MlpCache::default();
+        let q1 = self.q1.forward(&x, b, &mut c1).to_vec();
+        let q2 = self.q2.forward(&x, b, &mut c2).to_vec();
+        let loss = (0..b)
+            .map(|i| alpha * s.logp[i] - q1[i].min(q2[i]))
+            .sum::<f32>()
+            / b as f32;
+        if !grads {
+            return (loss, None);
+        }
+        // ∂L/∂a through whichever critic is the minimum of each row.
+        let mut dq1 = vec![0.0; b];
+        let mut dq2 = vec![0.0; b];
+        for i in 0..b {
+            match q1[i] <= q2[i] {
+                true => dq1[i] = -1.0 / b as f32,
+                false => dq2[i] = -1.0 / b as f32,
+            }
+        }
+        let mut dx = vec![0.0; b * (d + a)];
+        let mut dx2 = vec![0.0; b * (d + a)];
+        let mut scratch = self.q1.zero_grads();
+        self.q1.backward(&mut c1, &dq1, &mut scratch, Some(&mut dx));
+        let mut scratch = self.q2.zero_grads();
+        self.q2
+            .backward(&mut c2, &dq2, &mut scratch, Some(&mut dx2));
+        let inv_b = 1.0 / b as f32;
+        let mut dmu = vec![0.0; b * a];
+        let mut dls = vec![0.0; b * a];
+        for i in 0..b {
+            for j in 0..a {
+                let k = i * a + j;
+                let act = s.a[k];
+                let one = 1.0 - act * act;
+                let dl_da = dx[i * (d + a) + d + j] + dx2[i * (d + a) + d + j];
+                let dlogp_du = 2.0 * act * one / (one + SQUASH_EPS);
+                let du = alpha * inv_b * dlogp_du + dl_da * one;
+                dmu[k] = du;
+                dls[k] = match s.clamped[k] {
+                    true => 0.0,
+                    false => du * s.log_std[k].exp() * s.eps[k] - alpha * inv_b,
+                };
+            }
+        }
+        let h_dim = self.mu.input_dim();
+        let (mut dh, mut dh2) = (vec![0.0; b * h_dim], vec![0.0; b * h_dim]);
+        let [ct, cm, cs, ..] = &mut self.caches;
+        let mut g_mu = self.mu.zero_grads();
+        self.mu.backward(cm, &dmu, &mut g_mu, Some(&mut dh));
+        let mut g_ls = self.log_std.zero_grads();
+        self.log_std.backward(cs, &dls, &mut g_ls, Some(&mut dh2));
+        dh.iter_mut().zip(&dh2).for_each(|(x, y)| *x += y);
+        let mut g_t = self.trunk.zero_grads();
+        self.trunk.backward(ct, &dh, &mut g_t, None);
+        (loss, Some([g_t, g_mu, g_ls]))
+    }
+
+    /// Trunk and mean head as a [`GaussianPolicy`] (`tanh(mean)` is SAC's
+    /// deterministic action), for storing and replaying the expert.
+    pub fn to_policy(&self, rng: &mut Rng) -> Result<(GaussianPolicy, PolicyConfig)> {
+        let cfg = PolicyConfig {
+            hidden: self.config.hidden.clone(),
+            activation: self.config.activation,
+            init_log_std: 0.0,
+            squash: Squash::Tanh,
+        };
+        let mut p = GaussianPolicy::new(self.obs_dim, self.act_dim, &cfg, rng)?;
+        // Layer by layer, [w, b] each: the trunk's layers, then the mean head's.
+        let n = self.trunk.params.len();
+        p.net.params[..n].copy_from_slice(&self.trunk.params);
+        p.net.params[n..].copy_from_slice(&self.mu.params);
+        Ok((p, cfg))
+    }
+}
+
+/// Where SAC training stands (every 1,000 env steps).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SacProgress {
+    /// Env steps so far.
+    pub env_steps: usize,
+    /// Episodes finished.
+    pub episodes: usize,
+    /// Mean return (the mode's evaluation reward) of the last 10 episodes.
+    pub mean_return: f64,
+    /// The last gradient step.
+    pub stats: SacStats,
+}
+
+/// Trains SAC on `mode`'s evaluation reward (times `reward_scale`) for
+/// `total_steps` env steps of one env, one gradient step per env step once
+/// `learning_starts` steps are in the buffer.
+pub fn train_sac(
+    env: &mut dyn crate::env::Env,
+    mode: usize,
+    cfg: &SacConfig,
+    total_steps: usize,
+    seed: u64,
+    reward_scale: f32,
+    on_progress: &mut dyn FnMut(&SacProgress),
+) -> Result<Sac> {
+    let spec = env.spec().clone();
+    let (d, a) = (spec.obs_dim, spec.act_dim);
+    let mut rng = crate::rng::seeded(seed);
+    let mut sac = Sac::new(d, a, cfg.clone(), &mut rng)?;
+    let mut replay = Replay::new(d, a, cfg.buffer.min(total_steps.max(cfg.batch)));
+    let (mut obs, mut next, mut act) = (vec![0.0; d], vec![0.0; d], vec![0.0; a]);
+    let mut batch = Batch::default();
+    let mut returns: Vec<f64> = Vec::new();
+    let (mut episode, mut ret) = (0u64, 0.0f64);
+    env.reset(crate::rng::child_seed(seed, episode), Some(mode), &mut obs);
+    let mut stats = SacStats::default();
+    for t in 0..total_steps {
+        if t < cfg.start_steps {
+            act.iter_mut()
+                .for_each(|x| *x = crate::rng::uniform(&mut rng, -1.0, 1.0));
+        } else {
+            sac.act(&obs, 1, false, &mut rng, &mut act);
+        }
+        let r = env.step(&act, &mut next);
+        if let Some(e) = env.take_error() {
+            return Err(e);
+        }
+        crate::error::ensure_finite("SAC", t, "observation", &next)?;
+        replay.push(
+            &obs,
+            &act,
+            r.eval_reward * reward_scale,
+            &next,
+            r.terminated,
+        );
+        ret += f64::from(r.eval_reward);
+        if r.done() {
+            returns.push(ret);
+            ret = 0.0;
+            episode += 1;
+            env.reset(crate::rng::child_seed(seed, episode), Some(mode), &mut obs);
+        } else {
+            std::mem::swap(&mut obs, &mut next);
+        }
+        if t + 1 >= cfg.learning_starts && replay.len() >= cfg.batch {
+            replay.sample(cfg.batch, &mut rng, &mut batch);
+            stats = sac.update(&batch, &mut rng);
+            if !(stats.critic_loss.is_finite() && stats.actor_loss.is_finite()) {
+                return Err(crate::Error::NonFinite(format!(
+                    "SAC losses at env step {t}: critic {}, actor {}",
+                    stats.critic_loss, stats.actor_loss
+                )));
+            }
+        }
+        if (t + 1) % 1000 == 0 || t + 1 == total_steps {
+            let tail = &returns[returns.len().saturating_sub(10)..];
+            on_progress(&SacProgress {
+                env_steps: t + 1,
+                episodes: returns.len(),
+                mean_return: tail.iter().sum::<f64>() / tail.len().max(1) as f64,
+                stats,
+            });
+        }
+    }
+    Ok(sac)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::seeded;
+
+    fn small() -> SacConfig {
+        SacConfig {
+            hidden: vec![16, 16],
+            batch: 8,
+            buffer: 64,
+            ..SacConfig::default()
+        }
+    }
+
+    #[test]
+    fn the_actor_gradient_matches_finite_differences_of_the_loss() {
+        let mut rng = seeded(3);
+        // Smooth networks: finite differences across ReLU kinks are not derivatives.
+        let cfg = SacConfig {
+            activation: Activation::Tanh,
+            ..small()
+        };
+        let mut sac = Sac::new(3, 2, cfg, &mut rng).unwrap();
+        let b = 8;
+        let obs: Vec<f32> = (0..b * 3).map(|_| normal(&mut rng)).collect();
+        let alpha = 0.3;
+        let mut s = Sample::default();
+        sac.sample(&obs, b, &mut rng, &mut s);
+        let eps = s.eps.clone();
+        let loss_at = |sac: &mut Sac| {
+            let mut s = Sample {
+                eps: eps.clone(),
+                ..Default::default()
+            };
+            sac.sample(&obs, b, &mut seeded(0), &mut s);
+            sac.actor_grads(&obs, b, &mut s, alpha, false).0 as f64
+        };
+        let mut s2 = Sample {
+            eps: eps.clone(),
+            ..Default::default()
+        };
+        sac.sample(&obs, b, &mut seeded(0), &mut s2);
+        let [g_trunk, g_mu, g_ls] = sac.actor_grads(&obs, b, &mut s2, alpha, true).1.unwrap();
+        let h = 2e-3f32;
+        let mut worst = 0.0f64;
+        for (which, g) in [(0, &g_trunk), (1, &g_mu), (2, &g_ls)] {
+            for idx in (0..g.len()).step_by(7) {
+                fn param(sac: &mut Sac, which: usize, idx: usize) -> &mut f32 {
+                    match which {
+                        0 => &mut sac.trunk.params[idx],
+                        1 => &mut sac.mu.params[idx],
+                        _ => &mut sac.log_std.params[idx],
+                    }
+                }
+                let p0 = *param(&mut sac, which, idx);
+                *param(&mut sac, which, idx) = p0 + h;
+                let up = loss_at(&mut sac);
+                *param(&mut sac, which, idx) = p0 - h;
+                let down = loss_at(&mut sac);
+                *param(&mut sac, which, idx) = p0;
+                let fd = (up - down) / (2.0 * h as f64);
+                let g = g[idx] as f64;
+                // f32 losses: finite differences carry about 1e-4 of rounding.
+                let err = (fd - g).abs() / (fd.abs() + g.abs() + 3e-3);
+                worst = worst.max(err);
+                assert!(
+                    err < 0.02,
+                    "net {which} param {idx}: analytic {g} vs fd {fd}"
+                );
+            }
+        }
+        eprintln!("worst relative error {worst:.2e}");
+    }
+
+    /// A point on a line that should go to x = 1: reward −|x − 1| per step, 20 steps.
+    struct Line {
+        spec: crate::env::EnvSpec,
+        x: f32,
+        t: usize,
+    }
+
+    impl crate::env::Env for Line {
+        fn spec(&self) -> &crate::env::EnvSpec {
+            &self.spec
+        }
+        fn reset(&mut self, _seed: u64, _mode: Option<usize>, obs: &mut [f32]) -> usize {
+            (self.x, self.t) = (0.0, 0);
+            obs[0] = 0.0;
+            0
+        }
+        fn step(&mut self, action: &[f32], obs: &mut [f32]) -> crate::env::StepResult {
+            self.x += 0.2 * action[0].clamp(-1.0, 1.0);
+            self.t += 1;
+            obs[0] = self.x;
+            crate::env::StepResult {
+                reward: 0.0,
+                eval_reward: -(self.x - 1.0).abs(),
+                terminated: false,
+                truncated: self.t >= 20,
+            }
+        }
+        fn mode(&self) -> usize {
+            0
+        }
+    }
+
+    #[test]
+    fn sac_learns_to_reach_the_goal_of_a_toy_task() {
+        let spec = crate::env::EnvSpec {
+            id: "line".into(),
+            obs_dim: 1,
+            act_dim: 1,
+            num_modes: 1,
+            max_steps: 20,
+            params: serde_json::json!({}),
+        };
+        let mut env = Line { spec, x: 0.0, t: 0 };
+        let cfg = SacConfig {
+            hidden: vec![32, 32],
+            batch: 64,
+            start_steps: 300,
+            learning_starts: 300,
+            lr: 1e-3,
+            ..SacConfig::default()
+        };
+        let mut log = Vec::new();
+        let mut sac = train_sac(&mut env, 0, &cfg, 3000, 1, 1.0, &mut |p| {
+            log.push(p.mean_return)
+        })
+        .unwrap();
+        // Deterministic: the best return is −(0.8 + 0.6 + 0.4 + 0.2) = −2.0; random is about −15.
+        let mut obs = [0.0f32];
+        crate::env::Env::reset(&mut env, 0, None, &mut obs);
+        let (mut ret, mut a) = (0.0, [0.0f32]);
+        for _ in 0..20 {
+            sac.act(&obs, 1, true, &mut seeded(0), &mut a);
+            ret += crate::env::Env::step(&mut env, &a, &mut obs).eval_reward;
+        }
+        eprintln!("returns while training {log:?}; deterministic {ret}");
+        assert!(ret > -4.0, "deterministic return {ret}; training {log:?}");
+    }
+
+    #[test]
+    fn the_replay_ring_keeps_the_latest_rows() {
+        let mut r = Replay::new(1, 1, 3);
+        for i in 0..5 {
+            r.push(&[i as f32], &[0.0], i as f32, &[i as f32 + 1.0], i == 4);
+        }
+        assert_eq!(r.len(), 3);
+        let mut b = Batch::default();
+        r.sample(50, &mut seeded(1), &mut b);
+        assert!(
+            b.rew.iter().all(|&x| (2.0..=4.0).contains(&x)),
+            "{:?}",
+            b.rew
+        );
+        assert!(b.obs.iter().zip(&b.rew).all(|(o, r)| o == r));
+        assert!(b
+            .terminal
+            .iter()
+            .zip(&b.rew)
+            .all(|(t, r)| (*t == 1.0) == (*r == 4.0)));
+    }
+
+    #[test]
+    fn the_stored_policy_acts_as_the_actors_mean() {
+        let mut rng = seeded(5);
+        let mut sac = Sac::new(4, 3, small(), &mut rng).unwrap();
+        let obs: Vec<f32> = (0..2 * 4).map(|_| normal(&mut rng)).collect();
+        let mut ours = vec![0.0; 6];
+        sac.act(&obs, 2, true, &mut rng, &mut ours);
+        let (mut p, _) = sac.to_policy(&mut rng).unwrap();
+        let (mut u, mut a, mut lp) = (vec![0.0; 6], vec![0.0; 6], vec![0.0; 2]);
+        p.act(&obs, 2, true, &mut rng, &mut u, &mut a, &mut lp);
+        for (x, y) in ours.iter().zip(&a) {
+            assert!((x - y).abs() < 1e-5, "{ours:?} vs {a:?}");
+        }
+    }
+}
