@@ -163,15 +163,41 @@ fn mujoco_experts_demos_and_training() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let env = ["--env", "reacher6", "--env-param", "num_modes=2"];
-    for mode in ["0", "1"] {
-        let mut args = vec!["expert", "--mode", mode, "--env-steps", "4096"];
+    // Mode 0 by PPO, mode 1 by SAC: both are stored as the same kind of policy.
+    let ppo = [
+        "--env-steps",
+        "4096",
+        "--set",
+        "ppo.n_envs=4",
+        "--set",
+        "ppo.n_steps=256",
+    ];
+    let sac = [
+        "--algo",
+        "sac",
+        "--env-steps",
+        "1500",
+        "--set",
+        "sac.hidden=[32, 32]",
+        "--set",
+        "sac.start_steps=500",
+        "--set",
+        "sac.learning_starts=500",
+    ];
+    for (mode, how) in [("0", &ppo[..]), ("1", &sac[..])] {
+        let mut args = vec!["expert", "--mode", mode];
         args.extend_from_slice(&env);
-        args.extend_from_slice(&["--set", "ppo.n_envs=4", "--set", "ppo.n_steps=256"]);
+        args.extend_from_slice(how);
         let (ok, out) = imitate(d, &args);
         assert!(ok, "{out}");
         assert!(out.contains("final goal distance"), "{out}");
     }
     assert!(d.join("experts/reacher6/mode-1.safetensors").is_file());
+    let rec = std::fs::read_to_string(d.join("experts/reacher6/mode-1.json")).unwrap();
+    assert!(
+        rec.contains(r#""algo": "sac""#) && rec.contains(r#""activation": "relu""#),
+        "{rec}"
+    );
     // A second training of a stored mode is refused without --force.
     let (ok, out) = imitate(
         d,

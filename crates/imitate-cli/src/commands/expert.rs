@@ -18,6 +18,10 @@ pub struct Args {
     /// Env steps of training (default: 500,000).
     #[arg(long)]
     pub env_steps: Option<usize>,
+    /// The RL algorithm: `ppo` (16 envs, resumable) or `sac` (one env, the
+    /// authors' choice; its settings are `--set sac.KEY=VALUE`).
+    #[arg(long, value_parser = ["ppo", "sac"])]
+    pub algo: Option<String>,
     /// Setting override KEY=VALUE (repeatable), e.g. `ppo.n_envs=32`, `reward_scale=0.1`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
@@ -36,7 +40,7 @@ pub struct Args {
     /// Continue the interrupted training of --mode from its resume point
     /// (OUT/mode-K.resume.safetensors, written every `resume_every`
     /// iterations), with the settings and seed it started with.
-    #[arg(long, conflicts_with_all = ["set", "env_steps", "seed", "force", "eval_only"])]
+    #[arg(long, conflicts_with_all = ["set", "env_steps", "seed", "force", "eval_only", "algo"])]
     pub resume: bool,
 }
 
@@ -51,8 +55,12 @@ fn describe(goal: Option<f64>, pos: Option<[f64; 2]>) -> String {
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<()> {
+    let mut sets = a.set.clone();
+    if let Some(algo) = &a.algo {
+        sets.insert(0, format!("algo=\"{algo}\""));
+    }
     let mut cfg: ExpertConfig =
-        imitate::experiment::overrides::apply(&ExpertConfig::default(), &a.set)?;
+        imitate::experiment::overrides::apply(&ExpertConfig::default(), &sets)?;
     if let Some(n) = a.env_steps {
         cfg.total_env_steps = n;
     }
@@ -97,7 +105,11 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         }
         return Ok(());
     }
-    let iters = cfg.total_env_steps.div_ceil(cfg.ppo.batch_size()).max(1);
+    let per_report = match cfg.algo {
+        imitate::rl::expert::ExpertAlgo::Ppo => cfg.ppo.batch_size(),
+        imitate::rl::expert::ExpertAlgo::Sac => 1000,
+    };
+    let iters = cfg.total_env_steps.div_ceil(per_report).max(1);
     let pb = ui.bar(iters as u64, "expert");
     let mut on_iter = |p: &imitate::rl::sanity::TaskRewardProgress| {
         pb.set_position(p.iteration as u64 + 1);

@@ -24,10 +24,25 @@ use crate::error::{Error, Result};
 use crate::nn::{MlpCache, TensorStore};
 use crate::rng::{child_seed, normal, seeded, Rng};
 
+/// The RL algorithm that trains an expert.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExpertAlgo {
+    /// PPO on `n_envs` envs (resumable).
+    #[default]
+    Ppo,
+    /// SAC on one env ([`super::sac`]), the authors' choice.
+    Sac,
+}
+
 /// How to train one expert.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExpertConfig {
+    /// Which algorithm trains it.
+    pub algo: ExpertAlgo,
+    /// SAC settings (with `algo = "sac"`).
+    pub sac: super::sac::SacConfig,
     /// PPO settings (defaults: common MuJoCo PPO settings, not the
     /// imitation defaults: 16 envs × 256 steps, 10 epochs of 32 minibatches,
     /// lr 3e-4, no KL schedule).
@@ -51,6 +66,15 @@ impl ExpertConfig {
     /// Checks ranges: PPO's, `total_env_steps` and `eval_episodes` ≥ 1, a positive reward scale.
     pub fn validate(&self) -> Result<()> {
         self.ppo.validate()?;
+        if self.algo == ExpertAlgo::Sac {
+            self.sac.validate()?;
+            if self.normalize_obs {
+                return Err(Error::config(
+                    "normalize_obs",
+                    "not implemented for SAC experts (train with algo = \"ppo\", or without it)",
+                ));
+            }
+        }
         crate::error::at_least("total_env_steps", self.total_env_steps, 1)?;
         crate::error::at_least("eval_episodes", self.eval_episodes, 1)?;
         crate::error::positive("reward_scale", self.reward_scale as f64)
@@ -60,6 +84,8 @@ impl ExpertConfig {
 impl Default for ExpertConfig {
     fn default() -> Self {
         ExpertConfig {
+            algo: ExpertAlgo::Ppo,
+            sac: super::sac::SacConfig::default(),
             ppo: PpoConfig {
                 n_envs: 16,
                 n_steps: 256,
@@ -234,7 +260,75 @@ pub fn train_expert(
             return Err(Error::Exists(p.clone()));
         }
     }
-    train_expert_from(make_env, mode, config, seed, dir, on_iter, None)
+    match config.algo {
+        ExpertAlgo::Ppo => train_expert_from(make_env, mode, config, seed, dir, on_iter, None),
+        ExpertAlgo::Sac => train_sac_expert(make_env, mode, config, seed, dir, on_iter),
+    }
+}
+
+/// [`train_expert`] with SAC: one env, stored as the actor's mean network.
+/// (No resume point: SAC's state would include its replay buffer.)
+fn train_sac_expert(
+    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
+    mode: usize,
+    config: &ExpertConfig,
+    seed: u64,
+    dir: &Path,
+    on_iter: &mut dyn FnMut(&TaskRewardProgress),
+) -> Result<ExpertRecord> {
+    config.validate()?;
+    let t = Instant::now();
+    let mut env = make_env()?;
+    let max_steps = env.spec().max_steps.max(1) as f64;
+    let mut recent = Vec::new();
+    let sac = super::sac::train_sac(
+        env.as_mut(),
+        mode,
+        &config.sac,
+        config.total_env_steps,
+        seed,
+        config.reward_scale,
+        &mut |p| {
+            let per_step = (p.mean_return / max_steps) as f32;
+            recent.push(per_step);
+            on_iter(&TaskRewardProgress {
+                iteration: p.env_steps / 1000 - 1,
+                env_steps: p.env_steps,
+                mean_eval_reward: per_step,
+                ppo: Default::default(),
+            });
+        },
+    )?;
+    let train_seconds = t.elapsed().as_secs_f64();
+    let (mut policy, policy_cfg) = sac.to_policy(&mut seeded(0))?;
+    let mut eval_env = make_env()?;
+    let ev = evaluate_policy(
+        eval_env.as_mut(),
+        &mut policy,
+        None,
+        mode,
+        config.eval_episodes,
+        child_seed(seed, 77),
+    );
+    let tail = &recent[recent.len().saturating_sub(5)..];
+    let rec = ExpertRecord {
+        env: eval_env.spec().clone(),
+        mode,
+        policy: policy_cfg,
+        config: config.clone(),
+        seed,
+        train_seconds,
+        eval_return: ev.ret,
+        eval_length: ev.len,
+        eval_final_goal_distance: ev.goal_distance,
+        eval_final_position: ev.position,
+        obs_norm: None,
+        train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
+    };
+    let mut store = TensorStore::default();
+    policy.save_into(&mut store);
+    write_expert(dir, store, &rec)?;
+    Ok(rec)
 }
 
 /// Where the resume point of `mode`'s training lives: `DIR/mode-K.resume.safetensors`.
@@ -263,6 +357,9 @@ pub fn resume_expert(
     }
     let st = TensorStore::load(&p)?;
     let config: ExpertConfig = st.get_json("expert.config")?;
+    if config.algo == ExpertAlgo::Sac {
+        return Err(Error::config("resume", "SAC experts have no resume points"));
+    }
     let seed: u64 = st.get_json("expert.seed")?;
     train_expert_from(make_env, mode, &config, seed, dir, on_iter, Some(&st))
 }
@@ -394,10 +491,15 @@ fn train_expert_from(
 }
 
 fn save(dir: &Path, ppo: &Ppo, rec: &ExpertRecord) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let (weights, record) = expert_paths(dir, rec.mode);
     let mut store = TensorStore::default();
     ppo.save_into(&mut store);
+    write_expert(dir, store, rec)
+}
+
+/// Writes an expert's weights and record.
+fn write_expert(dir: &Path, store: TensorStore, rec: &ExpertRecord) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let (weights, record) = expert_paths(dir, rec.mode);
     store.save(&weights)?;
     let json = serde_json::to_string_pretty(rec).expect("record serialises");
     crate::files::write_atomic(&record, json.as_bytes())

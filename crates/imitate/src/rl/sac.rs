@@ -221,8 +221,8 @@ pub struct Sac {
     pub q1: Mlp,
     /// `[obs + act] -> [1]`.
     pub q2: Mlp,
-    q1_target: Vec<f32>,
-    q2_target: Vec<f32>,
+    q1_target: Mlp,
+    q2_target: Mlp,
     /// log α.
     pub log_alpha: f32,
     opt: [Adam; 5],
@@ -255,8 +255,8 @@ impl Sac {
                 adam(q2.num_params()),
             ],
             alpha_opt: adam(1),
-            q1_target: q1.params.clone(),
-            q2_target: q2.params.clone(),
+            q1_target: q1.clone(),
+            q2_target: q2.clone(),
             log_alpha: config.init_alpha.ln(),
             trunk,
             mu,
@@ -349,12 +349,9 @@ impl Sac {
         let mut s = Sample::default();
         self.sample(&batch.next_obs, b, rng, &mut s);
         let x_next = self.pairs(&batch.next_obs, &s.a, b);
-        let mut target = self.q1.clone();
-        target.params.copy_from_slice(&self.q1_target);
         let mut c = MlpCache::default();
-        let t1 = target.forward(&x_next, b, &mut c).to_vec();
-        target.params.copy_from_slice(&self.q2_target);
-        let t2 = target.forward(&x_next, b, &mut c);
+        let t1 = self.q1_target.forward(&x_next, b, &mut c).to_vec();
+        let t2 = self.q2_target.forward(&x_next, b, &mut c);
         let y: Vec<f32> = (0..b)
             .map(|i| {
                 let soft = t1[i].min(t2[i]) - alpha * s.logp[i];
@@ -395,10 +392,10 @@ impl Sac {
         self.log_alpha = la[0];
         // Polyak averaging of the targets.
         let tau = self.config.tau;
-        for (t, p) in self.q1_target.iter_mut().zip(&self.q1.params) {
+        for (t, p) in self.q1_target.params.iter_mut().zip(&self.q1.params) {
             *t += tau * (p - *t);
         }
-        for (t, p) in self.q2_target.iter_mut().zip(&self.q2.params) {
+        for (t, p) in self.q2_target.params.iter_mut().zip(&self.q2.params) {
             *t += tau * (p - *t);
         }
         SacStats {
