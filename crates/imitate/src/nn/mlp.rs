@@ -281,6 +281,24 @@ impl Mlp {
         grads: &mut [f32],
         dx: Option<&mut [f32]>,
     ) {
+        assert_eq!(grads.len(), self.params.len(), "mlp backward: grads shape");
+        self.backward_into(cache, dy, Some(grads), dx);
+    }
+
+    /// The input gradient `dx: [batch, in]` of the last forward on `cache`
+    /// alone, skipping the parameter gradients (a critic differentiated with
+    /// respect to its action input, as in SAC's actor step).
+    pub fn backward_input(&self, cache: &mut MlpCache, dy: &[f32], dx: &mut [f32]) {
+        self.backward_into(cache, dy, None, Some(dx));
+    }
+
+    fn backward_into(
+        &self,
+        cache: &mut MlpCache,
+        dy: &[f32],
+        mut grads: Option<&mut [f32]>,
+        dx: Option<&mut [f32]>,
+    ) {
         let batch = cache.batch;
         let n = self.layers.len();
         assert_eq!(
@@ -288,7 +306,6 @@ impl Mlp {
             batch * self.output_dim(),
             "mlp backward: dy shape"
         );
-        assert_eq!(grads.len(), self.params.len(), "mlp backward: grads shape");
         let MlpCache {
             acts,
             delta,
@@ -307,11 +324,13 @@ impl Mlp {
             };
             // delta: [batch, fan_out], now w.r.t. the pre-activation.
             act.backward(&acts[i + 1], delta);
-            let (gw, gb) = grads[l.w..l.b + l.fan_out].split_at_mut(l.fan_in * l.fan_out);
-            // dW[fan_in, fan_out] += xᵀ · delta
-            matmul_tn(gw, &acts[i], delta, batch, l.fan_in, l.fan_out, true);
-            for row in delta.chunks_exact(l.fan_out) {
-                gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
+            if let Some(grads) = grads.as_deref_mut() {
+                let (gw, gb) = grads[l.w..l.b + l.fan_out].split_at_mut(l.fan_in * l.fan_out);
+                // dW[fan_in, fan_out] += xᵀ · delta
+                matmul_tn(gw, &acts[i], delta, batch, l.fan_in, l.fan_out, true);
+                for row in delta.chunks_exact(l.fan_out) {
+                    gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
+                }
             }
             if i > 0 || want_dx {
                 // dX[batch, fan_in] = delta · Wᵀ
@@ -361,6 +380,23 @@ impl Mlp {
 mod tests {
     use super::*;
     use crate::rng::seeded;
+
+    #[test]
+    fn input_gradient_alone_equals_the_full_backwards() {
+        let mut rng = seeded(9);
+        let mlp = Mlp::new(MlpConfig::new(5, &[7, 6], 3, Activation::Relu), &mut rng).unwrap();
+        let x: Vec<f32> = (0..4 * 5).map(|i| (i as f32 * 0.37).sin()).collect();
+        let dy: Vec<f32> = (0..4 * 3).map(|i| (i as f32 * 0.11).cos()).collect();
+        let mut c = MlpCache::default();
+        mlp.forward(&x, 4, &mut c);
+        let (mut full, mut alone) = (vec![0.0; 20], vec![0.0; 20]);
+        let mut g = mlp.zero_grads();
+        mlp.backward(&mut c, &dy, &mut g, Some(&mut full));
+        mlp.forward(&x, 4, &mut c);
+        mlp.backward_input(&mut c, &dy, &mut alone);
+        assert_eq!(full, alone);
+        assert!(g.iter().any(|&v| v != 0.0));
+    }
 
     /// Loss = sum(coef ⊙ y); compares analytic with central finite differences.
     fn grad_check(config: MlpConfig, h: f32) {

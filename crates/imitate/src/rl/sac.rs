@@ -459,11 +459,8 @@ impl Sac {
         }
         let mut dx = vec![0.0; b * (d + a)];
         let mut dx2 = vec![0.0; b * (d + a)];
-        let mut scratch = self.q1.zero_grads();
-        self.q1.backward(&mut c1, &dq1, &mut scratch, Some(&mut dx));
-        let mut scratch = self.q2.zero_grads();
-        self.q2
-            .backward(&mut c2, &dq2, &mut scratch, Some(&mut dx2));
+        self.q1.backward_input(&mut c1, &dq1, &mut dx);
+        self.q2.backward_input(&mut c2, &dq2, &mut dx2);
         let inv_b = 1.0 / b as f32;
         let mut dmu = vec![0.0; b * a];
         let mut dls = vec![0.0; b * a];
