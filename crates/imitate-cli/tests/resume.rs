@@ -262,3 +262,60 @@ fn a_killed_expert_training_resumes_to_the_same_expert() {
     assert_eq!(rec("cut").obs_norm, rec("full").obs_norm);
     assert!(!d.join("cut/mode-1.resume.safetensors").exists());
 }
+
+/// `imitate expert --algo sac --resume`: killed once its small resume point
+/// exists (no replay buffer inside), SAC training continues to the end and
+/// leaves an expert and no resume point.
+#[test]
+fn a_killed_sac_expert_training_continues_from_its_resume_point() {
+    let t = tempfile::tempdir().unwrap();
+    let d = t.path();
+    let args = [
+        "expert",
+        "--mode",
+        "2",
+        "--algo",
+        "sac",
+        "--env-steps",
+        "6000",
+        "--out",
+        "sac",
+        "-q",
+        "--set",
+        "sac.hidden=[32, 32]",
+        "--set",
+        "sac.start_steps=300",
+        "--set",
+        "sac.learning_starts=300",
+        "--set",
+        "sac.resume_every=600",
+    ];
+    let point = d.join("sac/mode-2.resume.safetensors");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_imitate"))
+        .args(args)
+        .current_dir(d)
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !point.exists() && t0.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(point.exists(), "no resume point within 60 s");
+    assert!(
+        !d.join("sac/mode-2.safetensors").exists(),
+        "finished before the kill"
+    );
+    let kb = std::fs::metadata(&point).unwrap().len() / 1024;
+    assert!(kb < 200, "resume point of {kb} KiB");
+    let (ok, log) = imitate(
+        d,
+        &["expert", "--mode", "2", "--out", "sac", "--resume", "-q"],
+    );
+    assert!(ok, "{log}");
+    assert!(d.join("sac/mode-2.safetensors").exists() && !point.exists());
+    let rec = imitate::rl::expert::read_record(&d.join("sac"), 2).unwrap();
+    assert_eq!(rec.config.algo, imitate::rl::expert::ExpertAlgo::Sac);
+    assert!(rec.eval_length > 0.0 && rec.train_seconds > 0.0);
+}

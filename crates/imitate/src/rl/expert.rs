@@ -262,12 +262,13 @@ pub fn train_expert(
     }
     match config.algo {
         ExpertAlgo::Ppo => train_expert_from(make_env, mode, config, seed, dir, on_iter, None),
-        ExpertAlgo::Sac => train_sac_expert(make_env, mode, config, seed, dir, on_iter),
+        ExpertAlgo::Sac => train_sac_expert(make_env, mode, config, seed, dir, on_iter, None),
     }
 }
 
-/// [`train_expert`] with SAC: one env, stored as the actor's mean network.
-/// (No resume point: SAC's state would include its replay buffer.)
+/// [`train_expert`] with SAC: one env, stored as the actor's mean network;
+/// resume points (`sac.resume_every`) without the replay buffer, see
+/// [`super::sac::SacResume`].
 fn train_sac_expert(
     make_env: &dyn Fn() -> Result<Box<dyn Env>>,
     mode: usize,
@@ -275,9 +276,28 @@ fn train_sac_expert(
     seed: u64,
     dir: &Path,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
+    from: Option<&TensorStore>,
 ) -> Result<ExpertRecord> {
     config.validate()?;
     let t = Instant::now();
+    let seconds0: f64 = match from {
+        Some(st) => st.get_json("expert.train_seconds")?,
+        None => 0.0,
+    };
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let point = resume_path(dir, mode);
+    let mut write = |mut st: TensorStore| -> Result<()> {
+        st.put_json(
+            "expert.config",
+            serde_json::to_value(config).expect("config serialises"),
+        );
+        st.put_json("expert.seed", serde_json::json!(seed));
+        st.put_json(
+            "expert.train_seconds",
+            serde_json::json!(seconds0 + t.elapsed().as_secs_f64()),
+        );
+        st.save(&point)
+    };
     let mut env = make_env()?;
     let max_steps = env.spec().max_steps.max(1) as f64;
     let mut recent = Vec::new();
@@ -292,14 +312,18 @@ fn train_sac_expert(
             let per_step = (p.mean_return / max_steps) as f32;
             recent.push(per_step);
             on_iter(&TaskRewardProgress {
-                iteration: p.env_steps / 1000 - 1,
+                iteration: p.env_steps.div_ceil(1000) - 1,
                 env_steps: p.env_steps,
                 mean_eval_reward: per_step,
                 ppo: Default::default(),
             });
         },
+        Some(super::sac::SacResume {
+            from,
+            write: &mut write,
+        }),
     )?;
-    let train_seconds = t.elapsed().as_secs_f64();
+    let train_seconds = seconds0 + t.elapsed().as_secs_f64();
     let (mut policy, policy_cfg) = sac.to_policy(&mut seeded(0))?;
     let mut eval_env = make_env()?;
     let ev = evaluate_policy(
@@ -328,6 +352,9 @@ fn train_sac_expert(
     let mut store = TensorStore::default();
     policy.save_into(&mut store);
     write_expert(dir, store, &rec)?;
+    if point.exists() {
+        std::fs::remove_file(&point).map_err(|e| Error::io(&point, e))?;
+    }
     Ok(rec)
 }
 
@@ -357,10 +384,10 @@ pub fn resume_expert(
     }
     let st = TensorStore::load(&p)?;
     let config: ExpertConfig = st.get_json("expert.config")?;
-    if config.algo == ExpertAlgo::Sac {
-        return Err(Error::config("resume", "SAC experts have no resume points"));
-    }
     let seed: u64 = st.get_json("expert.seed")?;
+    if config.algo == ExpertAlgo::Sac {
+        return train_sac_expert(make_env, mode, &config, seed, dir, on_iter, Some(&st));
+    }
     train_expert_from(make_env, mode, &config, seed, dir, on_iter, Some(&st))
 }
 

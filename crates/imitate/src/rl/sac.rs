@@ -52,6 +52,8 @@ pub struct SacConfig {
     pub target_entropy: Option<f32>,
     /// Initial temperature α.
     pub init_alpha: f32,
+    /// Write a resume point every this many env steps (0: never).
+    pub resume_every: usize,
 }
 
 impl Default for SacConfig {
@@ -68,6 +70,7 @@ impl Default for SacConfig {
             learning_starts: 10_000,
             target_entropy: None,
             init_alpha: 1.0,
+            resume_every: 50_000,
         }
     }
 }
@@ -492,6 +495,51 @@ impl Sac {
         (loss, Some([g_t, g_mu, g_ls]))
     }
 
+    /// Every network, target, optimiser and the temperature into `st` (`sac.*`).
+    pub fn save_into(&self, st: &mut crate::nn::TensorStore) {
+        let nets = [
+            ("trunk", &self.trunk),
+            ("mu", &self.mu),
+            ("log_std", &self.log_std),
+            ("q1", &self.q1),
+            ("q2", &self.q2),
+            ("q1_target", &self.q1_target),
+            ("q2_target", &self.q2_target),
+        ];
+        for (name, net) in nets {
+            st.insert(format!("sac.{name}"), vec![net.params.len()], &net.params);
+        }
+        for (i, o) in self.opt.iter().enumerate() {
+            o.save_into(st, &format!("sac.opt{i}"));
+        }
+        self.alpha_opt.save_into(st, "sac.alpha_opt");
+        st.insert("sac.log_alpha", vec![1], &[self.log_alpha]);
+    }
+
+    /// Restores what [`Sac::save_into`] wrote (same shapes).
+    pub fn load_from(&mut self, st: &crate::nn::TensorStore) -> Result<()> {
+        let nets = [
+            ("trunk", &mut self.trunk),
+            ("mu", &mut self.mu),
+            ("log_std", &mut self.log_std),
+            ("q1", &mut self.q1),
+            ("q2", &mut self.q2),
+            ("q1_target", &mut self.q1_target),
+            ("q2_target", &mut self.q2_target),
+        ];
+        for (name, net) in nets {
+            let n = net.params.len();
+            net.params
+                .copy_from_slice(st.get(&format!("sac.{name}"), &[n])?);
+        }
+        for (i, o) in self.opt.iter_mut().enumerate() {
+            o.load_from(st, &format!("sac.opt{i}"))?;
+        }
+        self.alpha_opt.load_from(st, "sac.alpha_opt")?;
+        self.log_alpha = st.get("sac.log_alpha", &[1])?[0];
+        Ok(())
+    }
+
     /// Trunk and mean head as a [`GaussianPolicy`] (`tanh(mean)` is SAC's
     /// deterministic action), for storing and replaying the expert.
     pub fn to_policy(&self, rng: &mut Rng) -> Result<(GaussianPolicy, PolicyConfig)> {
@@ -523,6 +571,19 @@ pub struct SacProgress {
     pub stats: SacStats,
 }
 
+/// Resume points of [`train_sac`]: small (networks, optimisers, random
+/// state, counters; not the replay buffer), so they can be committed and a
+/// training continued on another machine. A continued run first refills its
+/// buffer with `learning_starts` steps of the current policy, then updates
+/// again: it does not end bit for bit as the uninterrupted one would.
+pub struct SacResume<'a> {
+    /// A resume point to continue from.
+    pub from: Option<&'a crate::nn::TensorStore>,
+    /// Receives each resume point (after `sac.resume_every` env steps) to
+    /// add the caller's own state and write it.
+    pub write: &'a mut dyn FnMut(crate::nn::TensorStore) -> Result<()>,
+}
+
 /// Trains SAC on `mode`'s evaluation reward (times `reward_scale`) for
 /// `total_steps` env steps of one env, one gradient step per env step once
 /// `learning_starts` steps are in the buffer.
@@ -534,6 +595,7 @@ pub fn train_sac(
     seed: u64,
     reward_scale: f32,
     on_progress: &mut dyn FnMut(&SacProgress),
+    resume: Option<SacResume>,
 ) -> Result<Sac> {
     let spec = env.spec().clone();
     let (d, a) = (spec.obs_dim, spec.act_dim);
@@ -544,9 +606,30 @@ pub fn train_sac(
     let mut batch = Batch::default();
     let mut returns: Vec<f64> = Vec::new();
     let (mut episode, mut ret) = (0u64, 0.0f64);
+    let (mut first, mut refill_until) = (0usize, 0usize);
+    let (from, mut write) = match resume {
+        Some(r) => (r.from, Some(r.write)),
+        None => (None, None),
+    };
+    if let Some(st) = from {
+        sac.load_from(st)?;
+        rng = st.get_rng("sac.rng")?;
+        first = st.get_json("sac.env_steps")?;
+        episode = st.get_json("sac.episodes")?;
+        returns = st.get_json("sac.returns")?;
+        if first >= total_steps {
+            return Err(crate::Error::config(
+                "resume",
+                format!(
+                    "the resume point is at env step {first}, the training ends at {total_steps}"
+                ),
+            ));
+        }
+        refill_until = first + cfg.learning_starts.max(cfg.batch);
+    }
     env.reset(crate::rng::child_seed(seed, episode), Some(mode), &mut obs);
     let mut stats = SacStats::default();
-    for t in 0..total_steps {
+    for t in first..total_steps {
         if t < cfg.start_steps {
             act.iter_mut()
                 .for_each(|x| *x = crate::rng::uniform(&mut rng, -1.0, 1.0));
@@ -574,7 +657,7 @@ pub fn train_sac(
         } else {
             std::mem::swap(&mut obs, &mut next);
         }
-        if t + 1 >= cfg.learning_starts && replay.len() >= cfg.batch {
+        if t + 1 >= cfg.learning_starts.max(refill_until) && replay.len() >= cfg.batch {
             replay.sample(cfg.batch, &mut rng, &mut batch);
             stats = sac.update(&batch, &mut rng);
             if !(stats.critic_loss.is_finite() && stats.actor_loss.is_finite()) {
@@ -582,6 +665,19 @@ pub fn train_sac(
                     "SAC losses at env step {t}: critic {}, actor {}",
                     stats.critic_loss, stats.actor_loss
                 )));
+            }
+        }
+        if let Some(w) = write.as_deref_mut() {
+            if cfg.resume_every > 0 && (t + 1) % cfg.resume_every == 0 && t + 1 < total_steps {
+                let mut st = crate::nn::TensorStore::default();
+                sac.save_into(&mut st);
+                st.put_json("sac.rng", serde_json::json!(rng.state()));
+                st.put_json("sac.env_steps", serde_json::json!(t + 1));
+                // The running episode is not kept: a continued run starts the next one.
+                st.put_json("sac.episodes", serde_json::json!(episode + 1));
+                let keep = &returns[returns.len().saturating_sub(100)..];
+                st.put_json("sac.returns", serde_json::json!(keep));
+                w(st)?;
             }
         }
         if (t + 1) % 1000 == 0 || t + 1 == total_steps {
@@ -723,10 +819,8 @@ mod tests {
             ..SacConfig::default()
         };
         let mut log = Vec::new();
-        let mut sac = train_sac(&mut env, 0, &cfg, 3000, 1, 1.0, &mut |p| {
-            log.push(p.mean_return)
-        })
-        .unwrap();
+        let mut on = |p: &SacProgress| log.push(p.mean_return);
+        let mut sac = train_sac(&mut env, 0, &cfg, 3000, 1, 1.0, &mut on, None).unwrap();
         // Deterministic: the best return is −(0.8 + 0.6 + 0.4 + 0.2) = −2.0; random is about −15.
         let mut obs = [0.0f32];
         crate::env::Env::reset(&mut env, 0, None, &mut obs);
@@ -737,6 +831,84 @@ mod tests {
         }
         eprintln!("returns while training {log:?}; deterministic {ret}");
         assert!(ret > -4.0, "deterministic return {ret}; training {log:?}");
+    }
+
+    #[test]
+    fn a_training_continues_from_its_small_resume_point() {
+        let spec = crate::env::EnvSpec {
+            id: "line".into(),
+            obs_dim: 1,
+            act_dim: 1,
+            num_modes: 1,
+            max_steps: 20,
+            params: serde_json::json!({}),
+        };
+        let mut env = Line { spec, x: 0.0, t: 0 };
+        let cfg = SacConfig {
+            hidden: vec![32, 32],
+            batch: 64,
+            start_steps: 300,
+            learning_starts: 300,
+            lr: 1e-3,
+            resume_every: 1500,
+            ..SacConfig::default()
+        };
+        let mut points = Vec::new();
+        let mut write = |st: crate::nn::TensorStore| {
+            points.push(st);
+            Ok(())
+        };
+        let resume = SacResume {
+            from: None,
+            write: &mut write,
+        };
+        train_sac(&mut env, 0, &cfg, 3000, 1, 1.0, &mut |_| {}, Some(resume)).unwrap();
+        assert_eq!(points.len(), 1, "one point, at 1500 of 3000 steps");
+        let st = &points[0];
+        assert_eq!(st.get_json::<usize>("sac.env_steps").unwrap(), 1500);
+        // No replay buffer inside: the point stays small.
+        let floats: usize = st.tensors.values().map(|(_, v)| v.len()).sum();
+        assert!(floats < 30_000, "{floats} floats");
+        let mut steps = Vec::new();
+        let mut none = |_: crate::nn::TensorStore| Ok(());
+        let resume = SacResume {
+            from: Some(st),
+            write: &mut none,
+        };
+        let mut sac = train_sac(
+            &mut env,
+            0,
+            &cfg,
+            4000,
+            1,
+            1.0,
+            &mut |p| steps.push(p.env_steps),
+            Some(resume),
+        )
+        .unwrap();
+        assert_eq!(steps.first(), Some(&2000));
+        assert_eq!(steps.last(), Some(&4000));
+        let mut obs = [0.0f32];
+        crate::env::Env::reset(&mut env, 0, None, &mut obs);
+        let (mut ret, mut a) = (0.0, [0.0f32]);
+        for _ in 0..20 {
+            sac.act(&obs, 1, true, &mut seeded(0), &mut a);
+            ret += crate::env::Env::step(&mut env, &a, &mut obs).eval_reward;
+        }
+        assert!(ret > -4.0, "continued training returns {ret}");
+        // A point past the end is refused.
+        let mut none = |_: crate::nn::TensorStore| Ok(());
+        let resume = SacResume {
+            from: Some(st),
+            write: &mut none,
+        };
+        let err = train_sac(&mut env, 0, &cfg, 1000, 1, 1.0, &mut |_| {}, Some(resume))
+            .err()
+            .unwrap();
+        assert!(
+            err.to_string().contains("resume point is at env step 1500"),
+            "{err}"
+        );
     }
 
     #[test]
