@@ -587,6 +587,7 @@ pub struct SacResume<'a> {
 /// Trains SAC on `mode`'s evaluation reward (times `reward_scale`) for
 /// `total_steps` env steps of one env, one gradient step per env step once
 /// `learning_starts` steps are in the buffer.
+#[allow(clippy::too_many_arguments)]
 pub fn train_sac(
     env: &mut dyn crate::env::Env,
     mode: usize,
