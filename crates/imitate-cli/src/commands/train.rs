@@ -164,36 +164,11 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
 /// `--resume RUN_DIR`: the run's own config, demonstrations and classifier,
 /// and its resume point.
 fn resume(dir: &std::path::Path, ui: &Ui) -> Result<()> {
-    let mut run = RunDir::open(dir)?;
-    let cfg = TrainConfig::from_run(&run)?;
-    if dir.join("summary.json").exists() {
-        anyhow::bail!(
-            "{} is a finished run (it has summary.json): nothing to resume",
-            dir.display()
-        );
-    }
-    let point = run.checkpoint("resume");
-    if !point.exists() {
-        anyhow::bail!(
-            "{} has no resume point ({}): the run was stopped before its first one (resume_every = {}); \
-             start it again with `imitate train --force`",
-            dir.display(),
-            point.display(),
-            cfg.resume_every
-        );
-    }
+    let (mut run, cfg) = imitate::algos::open_resume(dir)?;
     let make = imitate::env::factory(&cfg.env, &cfg.env_params)?;
     let spec = make()?.spec().clone();
-    let demo_path = cfg.demos.clone().unwrap_or_else(|| dir.join("demos.npz"));
-    let demos = DemoSet::load_for(&demo_path, &spec)
-        .with_context(|| format!("loading the run's demonstrations {}", demo_path.display()))?;
-    let clf_path = run.checkpoint("classifier");
-    let mut clf = match clf_path.exists() {
-        true => Some(imitate::metrics::BehaviourClassifier::load(&clf_path)?),
-        false => None,
-    };
-    let store = imitate::nn::TensorStore::load(&point)
-        .with_context(|| format!("loading the resume point {}", point.display()))?;
+    let (demos, mut clf, store) = imitate::algos::resume_inputs(&run, &cfg, &spec)
+        .with_context(|| format!("loading what {} continues from", dir.display()))?;
     fit(
         &cfg,
         &*make,

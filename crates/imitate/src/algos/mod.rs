@@ -49,7 +49,9 @@ pub use learner::Learner;
 pub use losses::{RewardForm, RimWeights};
 pub use method::Method;
 pub use record::{DiscStats, IterRecord, TrainSummary};
-pub use run::{check_data, start_run, train, train_from, NewRun, Progress};
+pub use run::{
+    check_data, open_resume, resume_inputs, start_run, train, train_from, NewRun, Progress,
+};
 
 /// A method's settings (`[method]` of a run's config): a config struct that
 /// checks its ranges and builds its method.

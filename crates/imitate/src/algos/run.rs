@@ -308,3 +308,49 @@ pub fn start_run(n: &NewRun) -> Result<(RunDir, Option<BehaviourClassifier>)> {
     }
     Ok((run, clf))
 }
+
+/// Opens the interrupted run in `dir` for continuing: its directory and
+/// config, refusing a finished run and one without a resume point.
+pub fn open_resume(dir: &std::path::Path) -> Result<(RunDir, TrainConfig)> {
+    let run = RunDir::open(dir)?;
+    let cfg = TrainConfig::from_run(&run)?;
+    let stop = |msg: String| Err(crate::Error::config("resume", msg));
+    if dir.join("summary.json").exists() {
+        return stop(format!(
+            "{} is a finished run (it has summary.json): nothing to resume",
+            dir.display()
+        ));
+    }
+    let point = run.checkpoint("resume");
+    if !point.exists() {
+        return stop(format!(
+            "{} has no resume point ({}): the run was stopped before its first one (resume_every = {}); \
+             start it again with `imitate train --force`",
+            dir.display(),
+            point.display(),
+            cfg.resume_every
+        ));
+    }
+    Ok((run, cfg))
+}
+
+/// What a run opened by [`open_resume`] continues from: its demonstrations
+/// (checked against `spec`), its classifier, and its resume point.
+pub fn resume_inputs(
+    run: &RunDir,
+    cfg: &TrainConfig,
+    spec: &crate::env::EnvSpec,
+) -> Result<(DemoSet, Option<BehaviourClassifier>, TensorStore)> {
+    let demo_path = cfg
+        .demos
+        .clone()
+        .unwrap_or_else(|| run.path().join("demos.npz"));
+    let demos = DemoSet::load_for(&demo_path, spec)?;
+    let clf_path = run.checkpoint("classifier");
+    let clf = match clf_path.exists() {
+        true => Some(BehaviourClassifier::load(&clf_path)?),
+        false => None,
+    };
+    let point = TensorStore::load(&run.checkpoint("resume"))?;
+    Ok((demos, clf, point))
+}
