@@ -12,7 +12,7 @@ from ._imitate import ImitateError
 from .demos import Demos, load_demos
 from .envs import ImitateEnv, env_names, make, make_vec
 from .policy import Policy
-from .training import Run, default_config, methods, train
+from .training import Run, default_config, methods, resume, train
 
 __all__ = [
     "Demos",
@@ -26,5 +26,6 @@ __all__ = [
     "make",
     "make_vec",
     "methods",
+    "resume",
     "train",
 ]

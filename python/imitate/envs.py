@@ -11,8 +11,10 @@ reward is used only where a method's ``task_reward_coef`` says so.
 
 from __future__ import annotations
 
+import base64
 import copy
 import json
+import pickle
 from typing import Any, Callable
 
 import gymnasium as gym
@@ -134,6 +136,16 @@ class _Adapter:
         er = info.get("eval_reward", r)
         return self._obs(obs), float(r), float(er), bool(term), trunc
 
+    def state(self):
+        """The env (its RNG included) pickled, for a resume point; None if it cannot be."""
+        try:
+            return base64.b64encode(pickle.dumps((self.env, self.t))).decode()
+        except Exception:  # noqa: BLE001 - not picklable: the run writes no resume points
+            return None
+
+    def set_state(self, s: str):
+        self.env, self.t = pickle.loads(base64.b64decode(s))
+
     def close(self):
         self.env.close()
 
@@ -158,6 +170,14 @@ def _factory_of(env: Any) -> tuple[Callable[[], gym.Env], int | None]:
         return env, None
     raise TypeError(f"env must be a built-in id, a gymnasium env, a vector env or a "
                     f"callable returning an env; got {type(env).__name__}")
+
+
+def _picklable(env: gym.Env) -> bool:
+    try:
+        pickle.dumps(env)
+        return True
+    except Exception:  # noqa: BLE001 - any failure means the same
+        return False
 
 
 def _python_spec(sample: gym.Env, num_modes: int, max_steps: int | None) -> dict:

@@ -14,10 +14,10 @@ import numpy as np
 
 from . import _imitate
 from .demos import Demos, _as_demos
-from .envs import _Adapter, _factory_of, _python_spec
+from .envs import _Adapter, _factory_of, _picklable, _python_spec
 from .policy import Policy
 
-__all__ = ["train", "Run", "default_config", "methods"]
+__all__ = ["train", "resume", "Run", "default_config", "methods"]
 
 
 def methods() -> dict[str, str]:
@@ -137,12 +137,33 @@ def train(algo: str = "ess-infogail", env: Any = "trajectory2d", demos: Any = No
     show = _printer(Path(out)) if progress is True else (progress or None)
     _imitate.train(algo, json.dumps(cfg), d._data, os.fspath(out), force=force,
                    evaluate=evaluate, progress=show, **kwargs)
-    run = Run(out)
+    return _finish(Run(out), progress)
+
+
+def _finish(run: "Run", progress) -> "Run":
     if progress is True:
         s = run.summary
         e = s.get("eval")
         tail = (f": NMI {e['nmi']:.3f}  ENT {e['ent']:.3f}  task reward {e['task_reward']:.2f}"
                 if e else "")
         print(f"done in {s['wall_s']:.1f}s ({s['env_steps_per_s']:.0f} env steps/s){tail}; "
-              f"run directory: {out}", file=sys.stderr, flush=True)
+              f"run directory: {run.dir}", file=sys.stderr, flush=True)
     return run
+
+
+def resume(run_dir: str | os.PathLike, env: Any = None, *,
+           progress: bool | Callable[[dict], None] = True) -> Run:
+    """Continues an interrupted run from its last resume point, as
+    ``imitate train --resume`` does; it ends as the uninterrupted run would.
+    A run on your own env needs the env again (``env``: as for :func:`train`)."""
+    kwargs: dict[str, Any] = {}
+    if env is not None:
+        if isinstance(env, str):
+            raise ValueError("env: a built-in env comes from the run's config; pass your own env only")
+        factory, _ = _factory_of(env)
+        spec = json.loads((Path(run_dir) / "env_spec.json").read_text())
+        max_steps = spec["max_steps"]
+        kwargs["env_factory"] = lambda: _Adapter(factory(), max_steps)
+    show = _printer(Path(run_dir)) if progress is True else (progress or None)
+    _imitate.resume(os.fspath(run_dir), progress=show, **kwargs)
+    return _finish(Run(run_dir), progress)

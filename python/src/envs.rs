@@ -221,6 +221,30 @@ impl Env for PyEnv {
     fn take_error(&mut self) -> Option<imitate::Error> {
         self.error.take()
     }
+
+    /// The adapter's pickle of the env (its RNG included) and the mode;
+    /// `None` where the env cannot be pickled.
+    fn state(&self) -> Option<serde_json::Value> {
+        let s = Python::attach(|py| -> PyResult<Option<String>> {
+            self.adapter.bind(py).call_method0("state")?.extract()
+        });
+        match s {
+            Ok(Some(s)) => Some(serde_json::json!({ "pickle": s, "mode": self.mode })),
+            _ => None,
+        }
+    }
+
+    fn set_state(&mut self, state: &serde_json::Value) -> imitate::Result<()> {
+        let s: String = imitate::env::state_field(&self.spec.id, state, "pickle")?;
+        self.mode = imitate::env::state_field(&self.spec.id, state, "mode")?;
+        Python::attach(|py| {
+            self.adapter
+                .bind(py)
+                .call_method1("set_state", (s,))
+                .map(|_| ())
+        })
+        .map_err(|e| stash(&self.slot, &self.spec.id, e))
+    }
 }
 
 impl Drop for PyEnv {

@@ -87,6 +87,7 @@ fn _imitate(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(method_names, m)?)?;
     m.add_function(wrap_pyfunction!(default_config, m)?)?;
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
+    m.add_function(wrap_pyfunction!(train::resume, m)?)?;
     m.add_class::<envs::RustEnv>()?;
     m.add_class::<demos::DemoData>()?;
     m.add_class::<policy::PolicyCore>()?;

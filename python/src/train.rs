@@ -118,40 +118,115 @@ pub fn train(
             out: &out,
             force,
         })?;
-        let (summary, _) = train_from(
+        fit(
             &cfg,
             &*make,
             &set,
             clf.as_mut(),
-            Some(&mut run),
-            &mut |p| {
-                Python::attach(|py| -> PyResult<()> {
-                    py.check_signals()?;
-                    if let Some(cb) = &progress {
-                        let d = PyDict::new(py);
-                        for (k, v) in p.record.row() {
-                            d.set_item(k, v)?;
-                        }
-                        d.set_item("iterations", p.iterations)?;
-                        cb.call1(py, (d,))?;
-                    }
-                    Ok(())
-                })
-                .map_err(|e| {
-                    let msg = e.to_string();
-                    stash(&slot, &spec.id, e);
-                    imitate::Error::Stopped(msg)
-                })
-            },
+            &mut run,
+            &progress,
+            &slot,
+            &spec.id,
             None,
-        )?;
-        serde_json::to_string(&summary)
-            .map_err(|e| imitate::Error::config("summary", e.to_string()))
+        )
     });
+    raise(result, &slot)
+}
+
+/// Continues the interrupted run in `run_dir` from its resume point (as
+/// `imitate train --resume` does); a run on a Python env needs its factory
+/// again (`env_factory`, returning an adapter of `imitate.envs`).
+#[pyfunction]
+#[pyo3(signature = (run_dir, env_factory=None, progress=None))]
+pub fn resume(
+    py: Python<'_>,
+    run_dir: PathBuf,
+    env_factory: Option<Py<PyAny>>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<String> {
+    let slot: ErrorSlot = Arc::new(Mutex::new(None));
+    let result = py.detach(|| -> imitate::Result<String> {
+        let (mut run, cfg) = imitate::algos::open_resume(&run_dir)?;
+        let make: Box<dyn Fn() -> imitate::Result<Box<dyn Env>>> = match env_factory {
+            None => imitate::env::factory(&cfg.env, &cfg.env_params)?,
+            Some(factory) => {
+                let spec: EnvSpec = run.read_spec()?.ok_or_else(|| {
+                    imitate::Error::format(
+                        run.path(),
+                        "no env_spec.json: not a run of a Python env",
+                    )
+                })?;
+                let slot = slot.clone();
+                Box::new(move || Ok(Box::new(PyEnv::make(&factory, &spec, &slot)?) as Box<dyn Env>))
+            }
+        };
+        let spec = make()?.spec().clone();
+        let (demos, mut clf, point) = imitate::algos::resume_inputs(&run, &cfg, &spec)?;
+        fit(
+            &cfg,
+            &*make,
+            &demos,
+            clf.as_mut(),
+            &mut run,
+            &progress,
+            &slot,
+            &spec.id,
+            Some(&point),
+        )
+    });
+    raise(result, &slot)
+}
+
+/// [`train_from`] with the Python progress hook: the callback gets every
+/// iteration's metrics row; Ctrl-C and the callback's exceptions stop the run.
+#[allow(clippy::too_many_arguments)]
+fn fit(
+    cfg: &TrainConfig,
+    make: &dyn Fn() -> imitate::Result<Box<dyn Env>>,
+    demos: &imitate::data::DemoSet,
+    clf: Option<&mut imitate::metrics::BehaviourClassifier>,
+    run: &mut imitate::experiment::RunDir,
+    progress: &Option<Py<PyAny>>,
+    slot: &ErrorSlot,
+    env_id: &str,
+    resume: Option<&imitate::nn::TensorStore>,
+) -> imitate::Result<String> {
+    let (summary, _) = train_from(
+        cfg,
+        make,
+        demos,
+        clf,
+        Some(run),
+        &mut |p| {
+            Python::attach(|py| -> PyResult<()> {
+                py.check_signals()?;
+                if let Some(cb) = progress {
+                    let d = PyDict::new(py);
+                    for (k, v) in p.record.row() {
+                        d.set_item(k, v)?;
+                    }
+                    d.set_item("iterations", p.iterations)?;
+                    cb.call1(py, (d,))?;
+                }
+                Ok(())
+            })
+            .map_err(|e| {
+                let msg = e.to_string();
+                stash(slot, env_id, e);
+                imitate::Error::Stopped(msg)
+            })
+        },
+        resume,
+    )?;
+    serde_json::to_string(&summary).map_err(|e| imitate::Error::config("summary", e.to_string()))
+}
+
+/// The call's error as Python sees it: the user's own exception (an env's,
+/// a callback's, Ctrl-C) as raised, else the library's message.
+fn raise(result: imitate::Result<String>, slot: &ErrorSlot) -> PyResult<String> {
     result.map_err(|e| {
         let own = slot.lock().unwrap_or_else(|p| p.into_inner()).take();
         match own {
-            // The user's own exception (an env's, a callback's, Ctrl-C), as raised.
             Some(py_e) => py_e,
             None => py_err(e),
         }

@@ -157,3 +157,39 @@ def test_a_vector_env_gives_its_factory_and_its_width(tmp_path, point_mass_demos
     run = imitate.train("gail", venv, point_mass_demos, config=cfg, env_steps=480,
                         out=tmp_path / "run", progress=False)
     assert run.config["ppo"]["n_envs"] == 4 and run.summary["env_steps"] == 480
+
+
+def test_a_run_stopped_on_a_python_env_resumes_to_the_same_end(tmp_path, point_mass_demos):
+    cfg = dict(TINY, **{"resume_every": 1, "ppo.n_steps": 40})
+    full = imitate.train("ess-infogail", PointMass, point_mass_demos, config=cfg, env_steps=3200,
+                         out=tmp_path / "full", progress=False)
+
+    def stop_after_two(row):
+        if row["iteration"] == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        imitate.train("ess-infogail", PointMass, point_mass_demos, config=cfg, env_steps=3200,
+                      out=tmp_path / "cut", progress=stop_after_two)
+    assert (tmp_path / "cut" / "checkpoints" / "resume.safetensors").exists()
+    cut = imitate.resume(tmp_path / "cut", env=PointMass, progress=False)
+    # The envs (their random generators included) came back from the pickles:
+    # the continued run ends exactly as the uninterrupted one.
+    assert _rows(cut.dir / "metrics.csv") == _rows(full.dir / "metrics.csv")
+    assert cut.eval == full.eval
+    with pytest.raises(imitate.ImitateError, match="finished run"):
+        imitate.resume(tmp_path / "cut", env=PointMass, progress=False)
+
+
+def test_a_built_in_run_resumes_through_python_too(tmp_path):
+    cfg = dict(TINY, resume_every=1)
+
+    def stop(row):
+        if row["iteration"] == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        imitate.train("gail", "trajectory2d", config=cfg, env_steps=2880, out=tmp_path / "r",
+                      progress=stop)
+    run = imitate.resume(tmp_path / "r", progress=False)
+    assert len(run.metrics()["iteration"]) == 3
