@@ -775,6 +775,44 @@ mod tests {
         t: usize,
     }
 
+    impl Line {
+        fn new() -> Self {
+            let spec = crate::env::EnvSpec {
+                id: "line".into(),
+                obs_dim: 1,
+                act_dim: 1,
+                num_modes: 1,
+                max_steps: 20,
+                params: serde_json::json!({}),
+            };
+            Line { spec, x: 0.0, t: 0 }
+        }
+    }
+
+    /// Small networks that learn [`Line`] in a few thousand steps.
+    fn line_config() -> SacConfig {
+        SacConfig {
+            hidden: vec![32, 32],
+            batch: 64,
+            start_steps: 300,
+            learning_starts: 300,
+            lr: 1e-3,
+            ..SacConfig::default()
+        }
+    }
+
+    /// Return of one deterministic episode of [`Line`].
+    fn greedy_return(sac: &mut Sac, env: &mut Line) -> f32 {
+        let mut obs = [0.0f32];
+        crate::env::Env::reset(env, 0, None, &mut obs);
+        let (mut ret, mut a) = (0.0, [0.0f32]);
+        for _ in 0..20 {
+            sac.act(&obs, 1, true, &mut seeded(0), &mut a);
+            ret += crate::env::Env::step(env, &a, &mut obs).eval_reward;
+        }
+        ret
+    }
+
     impl crate::env::Env for Line {
         fn spec(&self) -> &crate::env::EnvSpec {
             &self.spec
@@ -802,57 +840,23 @@ mod tests {
 
     #[test]
     fn sac_learns_to_reach_the_goal_of_a_toy_task() {
-        let spec = crate::env::EnvSpec {
-            id: "line".into(),
-            obs_dim: 1,
-            act_dim: 1,
-            num_modes: 1,
-            max_steps: 20,
-            params: serde_json::json!({}),
-        };
-        let mut env = Line { spec, x: 0.0, t: 0 };
-        let cfg = SacConfig {
-            hidden: vec![32, 32],
-            batch: 64,
-            start_steps: 300,
-            learning_starts: 300,
-            lr: 1e-3,
-            ..SacConfig::default()
-        };
+        let mut env = Line::new();
+        let cfg = line_config();
         let mut log = Vec::new();
         let mut on = |p: &SacProgress| log.push(p.mean_return);
         let mut sac = train_sac(&mut env, 0, &cfg, 3000, 1, 1.0, &mut on, None).unwrap();
         // Deterministic: the best return is −(0.8 + 0.6 + 0.4 + 0.2) = −2.0; random is about −15.
-        let mut obs = [0.0f32];
-        crate::env::Env::reset(&mut env, 0, None, &mut obs);
-        let (mut ret, mut a) = (0.0, [0.0f32]);
-        for _ in 0..20 {
-            sac.act(&obs, 1, true, &mut seeded(0), &mut a);
-            ret += crate::env::Env::step(&mut env, &a, &mut obs).eval_reward;
-        }
+        let ret = greedy_return(&mut sac, &mut env);
         eprintln!("returns while training {log:?}; deterministic {ret}");
         assert!(ret > -4.0, "deterministic return {ret}; training {log:?}");
     }
 
     #[test]
     fn a_training_continues_from_its_small_resume_point() {
-        let spec = crate::env::EnvSpec {
-            id: "line".into(),
-            obs_dim: 1,
-            act_dim: 1,
-            num_modes: 1,
-            max_steps: 20,
-            params: serde_json::json!({}),
-        };
-        let mut env = Line { spec, x: 0.0, t: 0 };
+        let mut env = Line::new();
         let cfg = SacConfig {
-            hidden: vec![32, 32],
-            batch: 64,
-            start_steps: 300,
-            learning_starts: 300,
-            lr: 1e-3,
             resume_every: 1500,
-            ..SacConfig::default()
+            ..line_config()
         };
         let mut points = Vec::new();
         let mut write = |st: crate::nn::TensorStore| {
@@ -889,13 +893,7 @@ mod tests {
         .unwrap();
         assert_eq!(steps.first(), Some(&2000));
         assert_eq!(steps.last(), Some(&4000));
-        let mut obs = [0.0f32];
-        crate::env::Env::reset(&mut env, 0, None, &mut obs);
-        let (mut ret, mut a) = (0.0, [0.0f32]);
-        for _ in 0..20 {
-            sac.act(&obs, 1, true, &mut seeded(0), &mut a);
-            ret += crate::env::Env::step(&mut env, &a, &mut obs).eval_reward;
-        }
+        let ret = greedy_return(&mut sac, &mut env);
         assert!(ret > -4.0, "continued training returns {ret}");
         // A point past the end is refused.
         let mut none = |_: crate::nn::TensorStore| Ok(());
