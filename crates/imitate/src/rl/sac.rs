@@ -10,7 +10,7 @@
 //!
 //! The actor's gradient runs through the critics' *input*: `∂Q/∂a` comes from
 //! the critic's backward pass ([`Mlp::backward`]'s `dx`), then through the
-//! tanh squash and the reparameterised sample (see [`Sac::actor_step`]); a
+//! tanh squash and the reparameterised sample (see `Sac::actor_step`); a
 //! test checks it against finite differences of the loss.
 
 use serde::{Deserialize, Serialize};
