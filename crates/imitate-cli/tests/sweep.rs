@@ -100,7 +100,10 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     assert!(!t1.contains("acgail") && t1.contains("imbalance"), "{t1}");
     // Fig. 5 from the same sweep: the normalised task reward curves.
     let (ok, log) = imitate(d, &["report", "--fig5", "sw", "--out", "fig5.png"]);
-    assert!(ok && log.contains("task reward per mode of the experts"), "{log}");
+    assert!(
+        ok && log.contains("task reward per mode of the experts"),
+        "{log}"
+    );
     assert!(std::fs::metadata(d.join("fig5.png")).unwrap().len() > 10_000);
     // An interrupted sweep: killed once a cell has a
     // resume point; run again, the cell continues from it and ends as an
