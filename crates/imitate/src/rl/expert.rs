@@ -326,29 +326,14 @@ fn train_sac_expert(
     let train_seconds = seconds0 + t.elapsed().as_secs_f64();
     let (mut policy, policy_cfg) = sac.to_policy(&mut seeded(0))?;
     let mut eval_env = make_env()?;
-    let ev = evaluate_policy(
-        eval_env.as_mut(),
-        &mut policy,
-        None,
+    let rec = Finished {
+        config,
         mode,
-        config.eval_episodes,
-        child_seed(seed, 77),
-    );
-    let tail = &recent[recent.len().saturating_sub(5)..];
-    let rec = ExpertRecord {
-        env: eval_env.spec().clone(),
-        mode,
-        policy: policy_cfg,
-        config: config.clone(),
         seed,
         train_seconds,
-        eval_return: ev.ret,
-        eval_length: ev.len,
-        eval_final_goal_distance: ev.goal_distance,
-        eval_final_position: ev.position,
-        obs_norm: None,
-        train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
-    };
+        recent: &recent,
+    }
+    .record(eval_env.as_mut(), &mut policy, policy_cfg, None);
     let mut store = TensorStore::default();
     policy.save_into(&mut store);
     write_expert(dir, store, &rec)?;
@@ -486,35 +471,71 @@ fn train_expert_from(
     let recent = recent_cell.into_inner();
     let train_seconds = seconds0 + t.elapsed().as_secs_f64();
     let norm = norm.map(|n| n.lock().expect("normaliser lock").clone());
-    let ev = evaluate_policy(
-        eval_env.as_mut(),
-        &mut ppo.policy,
-        norm.as_ref(),
+    let rec = Finished {
+        config,
         mode,
-        config.eval_episodes,
-        child_seed(seed, 77),
-    );
-    let tail = &recent[recent.len().saturating_sub(5)..];
-    let rec = ExpertRecord {
-        env: eval_env.spec().clone(),
-        mode,
-        policy: config.ppo.policy.clone(),
-        config: config.clone(),
         seed,
         train_seconds,
-        eval_return: ev.ret,
-        eval_length: ev.len,
-        eval_final_goal_distance: ev.goal_distance,
-        eval_final_position: ev.position,
-        obs_norm: norm,
-        train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
-    };
+        recent: &recent,
+    }
+    .record(
+        eval_env.as_mut(),
+        &mut ppo.policy,
+        config.ppo.policy.clone(),
+        norm,
+    );
     save(dir, &ppo, &rec)?;
     // Trained: the resume point would only mislead.
     if point.exists() {
         std::fs::remove_file(&point).map_err(|e| Error::io(&point, e))?;
     }
     Ok(rec)
+}
+
+/// A finished expert training, before its final evaluation.
+struct Finished<'a> {
+    config: &'a ExpertConfig,
+    mode: usize,
+    seed: u64,
+    train_seconds: f64,
+    /// Mean per-step evaluation reward of each training report.
+    recent: &'a [f32],
+}
+
+impl Finished<'_> {
+    /// Evaluates `policy` deterministically and writes down the record.
+    fn record(
+        &self,
+        env: &mut dyn Env,
+        policy: &mut GaussianPolicy,
+        policy_cfg: PolicyConfig,
+        norm: Option<ObsNormalizer>,
+    ) -> ExpertRecord {
+        let c = self.config;
+        let ev = evaluate_policy(
+            env,
+            policy,
+            norm.as_ref(),
+            self.mode,
+            c.eval_episodes,
+            child_seed(self.seed, 77),
+        );
+        let tail = &self.recent[self.recent.len().saturating_sub(5)..];
+        ExpertRecord {
+            env: env.spec().clone(),
+            mode: self.mode,
+            policy: policy_cfg,
+            config: c.clone(),
+            seed: self.seed,
+            train_seconds: self.train_seconds,
+            eval_return: ev.ret,
+            eval_length: ev.len,
+            eval_final_goal_distance: ev.goal_distance,
+            eval_final_position: ev.position,
+            obs_norm: norm,
+            train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
+        }
+    }
 }
 
 fn save(dir: &Path, ppo: &Ppo, rec: &ExpertRecord) -> Result<()> {
