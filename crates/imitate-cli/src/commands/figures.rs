@@ -12,21 +12,11 @@ use imitate::sweep::{Cell, SweepSpec};
 use plotters::prelude::*;
 
 use super::plot::{draw_legend, draw_png, err, palette, register_font};
+use super::report::moments;
 use crate::ui::Ui;
 
 /// A curve: `(x, mean, std, seeds)` points.
 type Curve = Vec<(f64, f64, f64, usize)>;
-
-fn moments(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let sd = if v.len() > 1 {
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        0.0
-    };
-    (m, sd)
-}
 
 fn cells_of(dir: &Path) -> Result<(SweepSpec, Vec<Cell>)> {
     let spec = SweepSpec::load(&dir.join("spec.toml"))

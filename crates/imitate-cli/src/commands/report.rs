@@ -44,11 +44,15 @@ pub struct Args {
     pub force: bool,
 }
 
-/// Mean and sample standard deviation (NaN where undefined).
-fn moments(v: &[f64]) -> (f64, f64) {
+/// Mean and sample standard deviation (0 for a single value) over seeds.
+pub(crate) fn moments(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
-    let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    let sd = if v.len() > 1 {
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
     (m, sd)
 }
 

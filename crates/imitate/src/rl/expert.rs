@@ -260,10 +260,34 @@ pub fn train_expert(
             return Err(Error::Exists(p.clone()));
         }
     }
+    train_by_algo(make_env, mode, config, seed, dir, on_iter, None)
+}
+
+/// Trains (or, with `from`, continues) with the algorithm the config names.
+fn train_by_algo(
+    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
+    mode: usize,
+    config: &ExpertConfig,
+    seed: u64,
+    dir: &Path,
+    on_iter: &mut dyn FnMut(&TaskRewardProgress),
+    from: Option<&TensorStore>,
+) -> Result<ExpertRecord> {
     match config.algo {
-        ExpertAlgo::Ppo => train_expert_from(make_env, mode, config, seed, dir, on_iter, None),
-        ExpertAlgo::Sac => train_sac_expert(make_env, mode, config, seed, dir, on_iter, None),
+        ExpertAlgo::Ppo => train_expert_from(make_env, mode, config, seed, dir, on_iter, from),
+        ExpertAlgo::Sac => train_sac_expert(make_env, mode, config, seed, dir, on_iter, from),
     }
+}
+
+/// What every resume point of an expert training carries besides the
+/// learner's state: the settings, the seed and the seconds trained so far.
+fn stamp(st: &mut TensorStore, config: &ExpertConfig, seed: u64, seconds: f64) {
+    st.put_json(
+        "expert.config",
+        serde_json::to_value(config).expect("config serialises"),
+    );
+    st.put_json("expert.seed", serde_json::json!(seed));
+    st.put_json("expert.train_seconds", serde_json::json!(seconds));
 }
 
 /// [`train_expert`] with SAC: one env, stored as the actor's mean network;
@@ -287,15 +311,7 @@ fn train_sac_expert(
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let point = resume_path(dir, mode);
     let mut write = |mut st: TensorStore| -> Result<()> {
-        st.put_json(
-            "expert.config",
-            serde_json::to_value(config).expect("config serialises"),
-        );
-        st.put_json("expert.seed", serde_json::json!(seed));
-        st.put_json(
-            "expert.train_seconds",
-            serde_json::json!(seconds0 + t.elapsed().as_secs_f64()),
-        );
+        stamp(&mut st, config, seed, seconds0 + t.elapsed().as_secs_f64());
         st.save(&point)
     };
     let mut env = make_env()?;
@@ -370,10 +386,7 @@ pub fn resume_expert(
     let st = TensorStore::load(&p)?;
     let config: ExpertConfig = st.get_json("expert.config")?;
     let seed: u64 = st.get_json("expert.seed")?;
-    if config.algo == ExpertAlgo::Sac {
-        return train_sac_expert(make_env, mode, &config, seed, dir, on_iter, Some(&st));
-    }
-    train_expert_from(make_env, mode, &config, seed, dir, on_iter, Some(&st))
+    train_by_algo(make_env, mode, &config, seed, dir, on_iter, Some(&st))
 }
 
 fn train_expert_from(
@@ -433,16 +446,8 @@ fn train_expert_from(
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let point = resume_path(dir, mode);
     let mut write = |mut st: TensorStore, _it: usize| -> Result<()> {
-        st.put_json(
-            "expert.config",
-            serde_json::to_value(config).expect("config serialises"),
-        );
-        st.put_json("expert.seed", serde_json::json!(seed));
+        stamp(&mut st, config, seed, seconds0 + t.elapsed().as_secs_f64());
         st.put_json("expert.recent", serde_json::json!(*recent_cell.borrow()));
-        st.put_json(
-            "expert.train_seconds",
-            serde_json::json!(seconds0 + t.elapsed().as_secs_f64()),
-        );
         if let Some(n) = &norm {
             st.put_json(
                 "expert.obs_norm",
