@@ -100,6 +100,34 @@ pub fn normal(rng: &mut Rng) -> f32 {
     ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
 }
 
+/// Fills `out` with independent N(0, sigma²) samples.
+///
+/// Marsaglia's polar method in f32: two samples per accepted pair, one `ln`
+/// and one `sqrt`, no trigonometry. It is several times cheaper than
+/// [`normal`] per sample, which matters where noise is drawn for every element
+/// of a batch (the gradient penalty's perturbed copy of 1,000 rows, 50 times
+/// an iteration).
+pub fn fill_normal(rng: &mut Rng, sigma: f32, out: &mut [f32]) {
+    let mut pairs = out.chunks_mut(2);
+    for pair in &mut pairs {
+        let (u, v, s) = loop {
+            // 24 random bits each: uniform on (-1, 1).
+            let x = rng.next_u64();
+            let u = ((x >> 40) as f32 + 0.5) * (2.0 / 16_777_216.0) - 1.0;
+            let v = (((x >> 16) & 0xff_ffff) as f32 + 0.5) * (2.0 / 16_777_216.0) - 1.0;
+            let s = u * u + v * v;
+            if s < 1.0 && s > 0.0 {
+                break (u, v, s);
+            }
+        };
+        let f = sigma * (-2.0 * s.ln() / s).sqrt();
+        pair[0] = u * f;
+        if let Some(p) = pair.get_mut(1) {
+            *p = v * f;
+        }
+    }
+}
+
 /// A uniform sample in `[lo, hi)`.
 pub fn uniform(rng: &mut Rng, lo: f32, hi: f32) -> f32 {
     lo + (hi - lo) * rng.gen::<f32>()
@@ -149,5 +177,22 @@ mod tests {
             assert_eq!(back.next_u64(), ours.next_u64());
         }
         assert!(Rng::from_state([0; 4]).is_none());
+    }
+
+    #[test]
+    fn fill_normal_has_the_moments_of_a_normal() {
+        let mut rng = seeded(3);
+        let mut x = vec![0.0f32; 200_001];
+        fill_normal(&mut rng, 2.0, &mut x);
+        let n = x.len() as f64;
+        let mean = x.iter().map(|&v| v as f64).sum::<f64>() / n;
+        let var = x.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
+        let kurt = x.iter().map(|&v| (v as f64 - mean).powi(4)).sum::<f64>() / n / (var * var);
+        let beyond = x.iter().filter(|&&v| v.abs() > 2.0 * 1.96).count() as f64 / n;
+        assert!(mean.abs() < 0.02, "mean {mean}");
+        assert!((var - 4.0).abs() < 0.05, "var {var}");
+        assert!((kurt - 3.0).abs() < 0.06, "kurtosis {kurt}");
+        assert!((beyond - 0.05).abs() < 0.003, "two-sided 5% tail {beyond}");
+        assert!(x.iter().all(|v| v.is_finite()));
     }
 }

@@ -23,7 +23,7 @@ use super::record::DiscStats;
 use crate::nn::loss::{bce_with_logits, l1, softmax_cross_entropy};
 use crate::nn::{Adam, AdamConfig, Mlp};
 use crate::rl::{LatentSpace, Rollout};
-use crate::rng::{normal, Rng};
+use crate::rng::{fill_normal, Rng};
 
 /// The state of one discriminator update, and the terms a method can add.
 pub struct DiscStep<'a> {
@@ -200,8 +200,9 @@ pub fn sample_rows(
 
 /// `out = src + N(0, sigma²)` element-wise.
 pub fn noisy_copy(src: &[f32], sigma: f32, rng: &mut Rng, out: &mut Vec<f32>) {
-    out.clear();
-    out.extend(src.iter().map(|v| v + sigma * normal(rng)));
+    out.resize(src.len(), 0.0);
+    fill_normal(rng, sigma, out);
+    out.iter_mut().zip(src).for_each(|(o, v)| *o += v);
 }
 
 /// Optimisers of the discriminator parts: one Adam for the body, `D` and

@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
+use crate::nn::linalg::{matmul, matmul_start, matmul_tn, Start};
 use crate::nn::{Activation, Init, Mlp, MlpCache, MlpConfig, TensorStore};
 use crate::rng::Rng;
 
@@ -42,31 +43,41 @@ pub struct Discriminator {
 }
 
 /// Caches of one forward pass (several passes can be alive at once).
+///
+/// The heads are linear maps of the same body output, so a pass runs them as
+/// one product with their weights side by side, `[width, H]` with
+/// `H = 1 + K + eps_dim`: one thin product instead of three, and the body's
+/// output gradient comes out of one product straight into the body's cache.
 #[derive(Clone, Debug, Default)]
 pub struct DiscPass {
     body: MlpCache,
-    d: MlpCache,
-    qc: MlpCache,
-    qe: MlpCache,
-    /// `[b, hidden]` gradient w.r.t. the body's output, and a scratch of that
-    /// size: kept between calls, because fresh buffers of this size cost page
-    /// faults and zeroing on every backward.
-    dh: Vec<f32>,
-    tmp: Vec<f32>,
+    /// `[width, H]` the heads' weights side by side, `[H]` their biases,
+    /// `[H, width]` the weights transposed (for the backward).
+    w: Vec<f32>,
+    bias: Vec<f32>,
+    wt: Vec<f32>,
+    /// `[b, H]` the heads' outputs, then the loss gradient w.r.t. them.
+    out: Vec<f32>,
+    delta: Vec<f32>,
+    /// `[H, width]` the heads' weight gradient, transposed.
+    gwt: Vec<f32>,
+    d: Vec<f32>,
+    qc: Vec<f32>,
+    qe: Vec<f32>,
 }
 
 impl DiscPass {
     /// `[b]` D logits of the last forward.
     pub fn d(&self) -> &[f32] {
-        self.d.output()
+        &self.d
     }
     /// `[b, K]` skill logits of the last forward (empty without the head).
     pub fn qc(&self) -> &[f32] {
-        self.qc.output()
+        &self.qc
     }
     /// `[b, eps_dim]` ε estimates of the last forward (empty without the head).
     pub fn qe(&self) -> &[f32] {
-        self.qe.output()
+        &self.qe
     }
 }
 
@@ -102,6 +113,11 @@ impl DiscGrads {
             g.fill(0.0);
         }
     }
+}
+
+/// `Some(g)` for a head that exists (its gradient buffer is not empty).
+fn grads_if(g: &mut Vec<f32>) -> Option<&mut Vec<f32>> {
+    (!g.is_empty()).then_some(g)
 }
 
 fn head(input: usize, out: usize, rng: &mut Rng) -> Result<Mlp> {
@@ -167,15 +183,58 @@ impl Discriminator {
         }
     }
 
+    /// The heads in column order of the fused product: `D`, `Q^c`, `Q^ε`.
+    fn heads(&self) -> impl Iterator<Item = &Mlp> {
+        [Some(&self.d), self.qc.as_ref(), self.qe.as_ref()]
+            .into_iter()
+            .flatten()
+    }
+
     /// Forward on `x: [b, obs + act]`; outputs stay in `pass`.
     pub fn forward(&self, x: &[f32], b: usize, pass: &mut DiscPass) {
-        let h = self.body.forward(x, b, &mut pass.body);
-        self.d.forward(h, b, &mut pass.d);
-        if let Some(q) = &self.qc {
-            q.forward(h, b, &mut pass.qc);
+        let width = self.body.output_dim();
+        let hn: usize = self.heads().map(|m| m.output_dim()).sum();
+        let DiscPass {
+            body,
+            w,
+            bias,
+            wt,
+            out,
+            d,
+            qc,
+            qe,
+            ..
+        } = pass;
+        w.resize(width * hn, 0.0);
+        wt.resize(hn * width, 0.0);
+        bias.resize(hn, 0.0);
+        let mut c0 = 0;
+        for m in self.heads() {
+            // A head's params: weight [width, nh], then bias [nh].
+            let nh = m.output_dim();
+            let (hw, hb) = m.params.split_at(width * nh);
+            for (p, row) in hw.chunks_exact(nh).enumerate() {
+                for (j, &v) in row.iter().enumerate() {
+                    w[p * hn + c0 + j] = v;
+                    wt[(c0 + j) * width + p] = v;
+                }
+            }
+            bias[c0..c0 + nh].copy_from_slice(hb);
+            c0 += nh;
         }
-        if let Some(q) = &self.qe {
-            q.forward(h, b, &mut pass.qe);
+        let h = self.body.forward(x, b, body);
+        out.resize(b * hn, 0.0);
+        // [b, H] = bias + h[b, width] · W[width, H]
+        matmul_start(out, h, w, b, width, hn, Start::Bias(bias));
+        let k = self.qc.as_ref().map_or(0, |m| m.output_dim());
+        let e = self.qe.as_ref().map_or(0, |m| m.output_dim());
+        d.clear();
+        qc.clear();
+        qe.clear();
+        for row in out.chunks_exact(hn) {
+            d.push(row[0]);
+            qc.extend_from_slice(&row[1..1 + k]);
+            qe.extend_from_slice(&row[1 + k..1 + k + e]);
         }
     }
 
@@ -190,40 +249,59 @@ impl Discriminator {
         grads: &mut DiscGrads,
     ) {
         let b = pass.body.batch();
-        let n = b * self.body.output_dim();
+        let width = self.body.output_dim();
+        let hn: usize = self.heads().map(|m| m.output_dim()).sum();
+        let k = self.qc.as_ref().map_or(0, |m| m.output_dim());
+        let e = self.qe.as_ref().map_or(0, |m| m.output_dim());
+        let dys = [(dd, 1, 0), (dqc, k, 1), (dqe, e, 1 + k)];
+        if dys.iter().all(|(dy, ..)| dy.is_none()) {
+            return;
+        }
         let DiscPass {
             body,
-            d,
-            qc,
-            qe,
-            dh,
-            tmp,
+            wt,
+            delta,
+            gwt,
+            ..
         } = pass;
-        // The first head's input gradient goes straight into dh; later ones add to it.
-        dh.resize(n, 0.0);
-        tmp.resize(n, 0.0);
-        let mut any = false;
-        let mut add = |m: &Mlp, cache: &mut MlpCache, dy: &[f32], g: &mut [f32]| {
-            if any {
-                m.backward(cache, dy, g, Some(&mut tmp[..]));
-                dh.iter_mut().zip(tmp.iter()).for_each(|(a, b)| *a += b);
-            } else {
-                m.backward(cache, dy, g, Some(&mut dh[..]));
-                any = true;
+        // delta: [b, H], zero where a head received no loss.
+        delta.clear();
+        delta.resize(b * hn, 0.0);
+        for &(dy, nh, c0) in &dys {
+            if let Some(dy) = dy {
+                assert_eq!(dy.len(), b * nh, "disc backward: head gradient shape");
+                for (row, g) in delta.chunks_exact_mut(hn).zip(dy.chunks_exact(nh.max(1))) {
+                    row[c0..c0 + nh].copy_from_slice(g);
+                }
             }
-        };
-        if let Some(dy) = dd {
-            add(&self.d, d, dy, &mut grads.d);
         }
-        if let (Some(m), Some(dy)) = (&self.qc, dqc) {
-            add(m, qc, dy, &mut grads.qc);
+        // dWᵀ[H, width] = deltaᵀ · h
+        gwt.resize(hn * width, 0.0);
+        matmul_tn(gwt, delta, body.output(), b, hn, width, false);
+        let parts = [
+            Some(&mut grads.d),
+            grads_if(&mut grads.qc),
+            grads_if(&mut grads.qe),
+        ];
+        for (&(dy, nh, c0), g) in dys.iter().zip(parts) {
+            let (Some(_), Some(g)) = (dy, g) else {
+                continue;
+            };
+            let (gw, gb) = g.split_at_mut(width * nh);
+            for (p, row) in gw.chunks_exact_mut(nh).enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v += gwt[(c0 + j) * width + p];
+                }
+            }
+            for row in delta.chunks_exact(hn) {
+                gb.iter_mut()
+                    .zip(&row[c0..c0 + nh])
+                    .for_each(|(a, d)| *a += d);
+            }
         }
-        if let (Some(m), Some(dy)) = (&self.qe, dqe) {
-            add(m, qe, dy, &mut grads.qe);
-        }
-        if any {
-            self.body.backward(body, dh, &mut grads.body, None);
-        }
+        // dh[b, width] = delta · Wᵀ, straight into the body's output gradient.
+        matmul(body.output_grad_mut(width), delta, wt, b, hn, width, false);
+        self.body.backward_cached(body, &mut grads.body, None);
     }
 
     /// Adds the tensors (`disc.body.*`, `disc.d.*`, `disc.qc.*`, `disc.qe.*`).
@@ -292,7 +370,7 @@ impl SplitPass {
                 for (p, r) in self.parts.iter_mut().zip(&self.ranges) {
                     let xs = &x[r.start * w..r.end * w];
                     let len = r.len();
-                    sc.spawn(move |_| disc.forward(xs, len, p));
+                    sc.spawn(move || disc.forward(xs, len, p));
                 }
             });
         }
@@ -334,7 +412,7 @@ impl SplitPass {
                 let dd = dd.map(|v| &v[r.clone()]);
                 let dqc = dqc.map(|v| &v[r.start * k..r.end * k]);
                 let dqe = dqe.map(|v| &v[r.start * e..r.end * e]);
-                sc.spawn(move |_| {
+                sc.spawn(move || {
                     g.zero();
                     disc.backward(p, dd, dqc, dqe, g);
                 });

@@ -196,7 +196,7 @@ impl VecEnv {
                     .enumerate();
                 for (ci, ((((((e, o), f), fp), r), ep), m)) in parts {
                     let work = &work;
-                    s.spawn(move |_| work(ci * chunk, e, o, f, fp, r, ep, m));
+                    s.spawn(move || work(ci * chunk, e, o, f, fp, r, ep, m));
                 }
             });
         }

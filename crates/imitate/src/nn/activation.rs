@@ -73,8 +73,77 @@ pub fn tanh_slice(xs: &mut [f32]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn tanh_slice_fma(xs: &mut [f32]) {
-    xs.iter_mut()
+    let mut chunks = xs.chunks_exact_mut(8);
+    for c in &mut chunks {
+        let p = c.as_mut_ptr();
+        simd::store(p, simd::tanh8(simd::load(p)));
+    }
+    chunks
+        .into_remainder()
+        .iter_mut()
         .for_each(|x| *x = tanh_body!(*x, |a: f32, b: f32, c: f32| a.mul_add(b, c)));
+}
+
+/// Eight lanes at a time, for the slice loop and for the matrix kernels,
+/// which apply an activation to a register tile before storing it. Lane for
+/// lane the same operations as the scalar forms, so fused and unfused paths
+/// agree bit for bit.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod simd {
+    use std::arch::x86_64::*;
+
+    #[inline(always)]
+    pub unsafe fn load(p: *const f32) -> __m256 {
+        _mm256_loadu_ps(p)
+    }
+    #[inline(always)]
+    pub unsafe fn store(p: *mut f32, v: __m256) {
+        _mm256_storeu_ps(p, v)
+    }
+
+    /// The fast tanh of the module docs. NaN stays NaN (the clamp passes it
+    /// through: `min`/`max` return their second operand when one is NaN).
+    #[inline(always)]
+    pub unsafe fn tanh8(x: __m256) -> __m256 {
+        let c = _mm256_set1_ps;
+        let x = _mm256_max_ps(c(-7.905_311), _mm256_min_ps(c(7.905_311), x));
+        let x2 = _mm256_mul_ps(x, x);
+        let mut p = _mm256_fmadd_ps(x2, c(-2.760_768_5e-16), c(2.000_188e-13));
+        for a in [
+            -8.604_672e-11,
+            5.122_297e-8,
+            1.485_722_4e-5,
+            6.372_619_3e-4,
+            4.893_524_6e-3,
+        ] {
+            p = _mm256_fmadd_ps(x2, p, c(a));
+        }
+        let p = _mm256_mul_ps(x, p);
+        let mut q = _mm256_fmadd_ps(x2, c(1.198_258_4e-6), c(1.185_347_1e-4));
+        for b in [2.268_434_6e-3, 4.893_525e-3] {
+            q = _mm256_fmadd_ps(x2, q, c(b));
+        }
+        _mm256_div_ps(p, q)
+    }
+
+    /// `g · (1 - y²)`: tanh's backward from its output.
+    #[inline(always)]
+    pub unsafe fn tanh_grad8(y: __m256, g: __m256) -> __m256 {
+        let one_minus = _mm256_sub_ps(_mm256_set1_ps(1.0), _mm256_mul_ps(y, y));
+        _mm256_mul_ps(g, one_minus)
+    }
+
+    /// `max(x, 0)`, NaN to 0 like `f32::max`.
+    #[inline(always)]
+    pub unsafe fn relu8(x: __m256) -> __m256 {
+        _mm256_max_ps(x, _mm256_setzero_ps())
+    }
+
+    /// `g` where `y > 0` (or `y` is NaN), else 0: ReLU's backward from its output.
+    #[inline(always)]
+    pub unsafe fn relu_grad8(y: __m256, g: __m256) -> __m256 {
+        _mm256_and_ps(g, _mm256_cmp_ps::<_CMP_NLE_UQ>(y, _mm256_setzero_ps()))
+    }
 }
 
 impl Activation {
@@ -120,6 +189,9 @@ mod tests {
         let want: Vec<f32> = xs.iter().map(|&x| fast_tanh(x)).collect();
         tanh_slice(&mut xs);
         assert!(xs.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-6));
+        let mut nan = [f32::NAN; 9];
+        tanh_slice(&mut nan);
+        assert!(nan.iter().all(|v| v.is_nan()), "NaN must stay visible");
         assert_eq!(fast_tanh(1e6), fast_tanh(8.0));
         assert!(fast_tanh(-1e6) >= -1.0);
     }

@@ -1,90 +1,564 @@
-//! Row-major f32 matrix products on top of the `gemm` crate.
+//! Row-major f32 matrix products for an MLP's forward and backward pass.
 //!
-//! Three layouts cover an MLP's forward and backward pass without ever
-//! materialising a transpose: `A·B`, `Aᵀ·B` and `A·Bᵀ`. With `acc` the product
-//! is added to `dst`, which is how parameter gradients accumulate.
+//! Three layouts cover them without the caller materialising a transpose:
+//! `A·B` (forward, with the bias as the starting value), `Aᵀ·B` (weight
+//! gradients, accumulated) and `A·Bᵀ` (input gradients).
+//!
+//! Why our own kernels: the shapes of RL networks are thin (a 12-wide first
+//! layer, 64-100-wide hidden layers, 1-6-wide heads, 1-5,000 rows), and at
+//! those shapes a general GEMM spends as much time packing and copying tiles
+//! as multiplying (the profile in docs/benchmarks.md). Here the weight matrix
+//! of an MLP layer fits in L1/L2, so the kernels read both operands in place:
+//! a register tile of up to 6 rows × 16 columns, the reduction in the
+//! innermost loop, one FMA per element and step. On CPUs without AVX2 + FMA
+//! (detected at run time) the `gemm` crate does the work.
+//!
+//! Every output element is summed in index order of the reduction, starting
+//! from its initial value (0, the bias, or the old value), so a result does
+//! not depend on tiling, on how many rows a call gets, or on whether a
+//! product is computed in one call or in column blocks.
 
-use gemm::Parallelism;
+use std::cell::RefCell;
 
-#[inline]
-#[allow(clippy::too_many_arguments)]
-fn raw(
-    m: usize,
-    n: usize,
-    k: usize,
-    dst: &mut [f32],
-    acc: bool,
-    lhs: &[f32],
-    lhs_cs: isize,
-    lhs_rs: isize,
-    rhs: &[f32],
-    rhs_cs: isize,
-    rhs_rs: isize,
-) {
-    debug_assert!(dst.len() >= m * n);
-    if m == 0 || n == 0 {
-        return;
-    }
-    if k == 0 {
-        if !acc {
-            dst[..m * n].fill(0.0);
-        }
-        return;
-    }
-    // SAFETY: the callers below check that every slice covers the strided
-    // region gemm reads or writes (m·k, k·n and m·n elements).
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            acc,
-            lhs.as_ptr(),
-            lhs_cs,
-            lhs_rs,
-            rhs.as_ptr(),
-            rhs_cs,
-            rhs_rs,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            Parallelism::None,
-        )
-    }
+use super::activation::Activation;
+
+/// What the product is added to.
+#[derive(Clone, Copy, Debug)]
+pub enum Start<'a> {
+    /// `dst = A·B`.
+    Zero,
+    /// `dst += A·B`.
+    Acc,
+    /// `dst = bias + A·B` with `bias: [n]` broadcast over rows.
+    Bias(&'a [f32]),
+}
+
+/// What happens to each result element before it is stored: fusing a
+/// layer's activation (or its derivative) into the product saves a pass over
+/// a `[batch, width]` buffer that no longer fits in L1.
+#[derive(Clone, Copy, Debug)]
+pub enum Then<'a> {
+    /// Stored as computed.
+    Store,
+    /// The activation applied: a layer's forward.
+    Act(Activation),
+    /// Multiplied by the activation's derivative, given its output
+    /// `y: [m, n]`: the gradient w.r.t. a hidden layer's pre-activation.
+    ActGrad(Activation, &'a [f32]),
 }
 
 /// `dst[m,n] (+)= a[m,k] · b[k,n]`.
 pub fn matmul(dst: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, acc: bool) {
+    let start = if acc { Start::Acc } else { Start::Zero };
+    matmul_then(dst, a, b, m, k, n, start, Then::Store);
+}
+
+/// `dst[m,n] = start + a[m,k] · b[k,n]`.
+pub fn matmul_start(
+    dst: &mut [f32],
+    a: &[f32],
+    b: &[f32],
+    m: usize,
+    k: usize,
+    n: usize,
+    start: Start,
+) {
+    matmul_then(dst, a, b, m, k, n, start, Then::Store);
+}
+
+/// `dst[m,n] = then(start + a[m,k] · b[k,n])`.
+#[allow(clippy::too_many_arguments)]
+pub fn matmul_then(
+    dst: &mut [f32],
+    a: &[f32],
+    b: &[f32],
+    m: usize,
+    k: usize,
+    n: usize,
+    start: Start,
+    then: Then,
+) {
     assert!(a.len() >= m * k && b.len() >= k * n && dst.len() >= m * n);
-    raw(m, n, k, dst, acc, a, 1, k as isize, b, 1, n as isize);
+    if let Start::Bias(bias) = start {
+        assert!(bias.len() >= n, "bias: expected [{n}], got {}", bias.len());
+    }
+    if let Then::ActGrad(_, y) = then {
+        assert!(y.len() >= m * n, "activation output: expected [{m}, {n}]");
+    }
+    let op = Op {
+        m,
+        n,
+        k,
+        a: a.as_ptr(),
+        a_row: k,
+        a_step: 1,
+        b: b.as_ptr(),
+        ldb: n,
+    };
+    // SAFETY: the asserts above cover every element `op` reads and writes.
+    unsafe { op.run(dst.as_mut_ptr(), start, then) }
 }
 
 /// `dst[m,n] (+)= aᵀ · b` with `a` stored as `[k,m]` and `b` as `[k,n]`.
 pub fn matmul_tn(dst: &mut [f32], a: &[f32], b: &[f32], k: usize, m: usize, n: usize, acc: bool) {
     assert!(a.len() >= k * m && b.len() >= k * n && dst.len() >= m * n);
-    raw(m, n, k, dst, acc, a, m as isize, 1, b, 1, n as isize);
+    let op = Op {
+        m,
+        n,
+        k,
+        a: a.as_ptr(),
+        a_row: 1,
+        a_step: m,
+        b: b.as_ptr(),
+        ldb: n,
+    };
+    let start = if acc { Start::Acc } else { Start::Zero };
+    // SAFETY: as in `matmul_then`.
+    unsafe { op.run(dst.as_mut_ptr(), start, Then::Store) }
 }
 
 /// `dst[m,n] (+)= a · bᵀ` with `a` stored as `[m,k]` and `b` as `[n,k]`.
+///
+/// `b` is transposed into a per-thread scratch first (it is a weight matrix,
+/// small next to `a`), so the product runs in the `A·B` kernel.
 pub fn matmul_nt(dst: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, acc: bool) {
+    matmul_nt_then(dst, a, b, m, k, n, acc, Then::Store);
+}
+
+/// `dst[m,n] = then((dst +) a · bᵀ)`, shapes as [`matmul_nt`].
+#[allow(clippy::too_many_arguments)]
+pub fn matmul_nt_then(
+    dst: &mut [f32],
+    a: &[f32],
+    b: &[f32],
+    m: usize,
+    k: usize,
+    n: usize,
+    acc: bool,
+    then: Then,
+) {
     assert!(a.len() >= m * k && b.len() >= n * k && dst.len() >= m * n);
-    raw(m, n, k, dst, acc, a, 1, k as isize, b, k as isize, 1);
+    thread_local! {
+        static BT: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+    }
+    BT.with(|bt| {
+        let mut bt = bt.borrow_mut();
+        bt.clear();
+        bt.resize(k * n, 0.0);
+        // bt[p, j] = b[j, p]
+        for (j, row) in b[..n * k].chunks_exact(k.max(1)).enumerate().take(n) {
+            for (p, &v) in row.iter().enumerate() {
+                bt[p * n + j] = v;
+            }
+        }
+        let start = if acc { Start::Acc } else { Start::Zero };
+        matmul_then(dst, a, &bt, m, k, n, start, then);
+    });
+}
+
+thread_local! {
+    /// Tests set this to run the portable path on a CPU that has AVX2.
+    static FALLBACK: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// One product `C[m,n] = start + Σ_p A[i,p]·B[p,j]`, `A[i,p]` at
+/// `a + i·a_row + p·a_step` (a plain or a transposed matrix), `B[p, j]` at
+/// `b + p·ldb + j`, `C` row-major with `n` columns.
+struct Op {
+    m: usize,
+    n: usize,
+    k: usize,
+    a: *const f32,
+    a_row: usize,
+    a_step: usize,
+    b: *const f32,
+    ldb: usize,
+}
+
+impl Op {
+    /// # Safety
+    /// `a`, `b` and `c` must cover the regions the strides describe.
+    unsafe fn run(&self, c: *mut f32, start: Start, then: Then) {
+        #[cfg(target_arch = "x86_64")]
+        let simd = has_avx2_fma();
+        #[cfg(not(target_arch = "x86_64"))]
+        let simd = false;
+        self.run_on(c, start, then, simd && !FALLBACK.get())
+    }
+
+    unsafe fn run_on(&self, c: *mut f32, start: Start, then: Then, simd: bool) {
+        if self.m == 0 || self.n == 0 {
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            return avx2::run(self, c, start, then);
+        }
+        let _ = simd;
+        self.fallback(c, start);
+        let out = std::slice::from_raw_parts_mut(c, self.m * self.n);
+        match then {
+            Then::Store => {}
+            Then::Act(act) => act.forward(out),
+            Then::ActGrad(act, y) => act.backward(y, out),
+        }
+    }
+
+    /// The `gemm` crate, for CPUs without AVX2 + FMA.
+    unsafe fn fallback(&self, c: *mut f32, start: Start) {
+        let (m, n) = (self.m, self.n);
+        let acc = match start {
+            Start::Zero => false,
+            Start::Acc => true,
+            Start::Bias(bias) => {
+                for i in 0..m {
+                    std::ptr::copy_nonoverlapping(bias.as_ptr(), c.add(i * n), n);
+                }
+                true
+            }
+        };
+        if self.k == 0 {
+            if !acc {
+                std::slice::from_raw_parts_mut(c, m * n).fill(0.0);
+            }
+            return;
+        }
+        gemm::gemm(
+            m,
+            n,
+            self.k,
+            c,
+            1,
+            n as isize,
+            acc,
+            self.a,
+            self.a_step as isize,
+            self.a_row as isize,
+            self.b,
+            1,
+            self.ldb as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn has_avx2_fma() -> bool {
+    use std::sync::OnceLock;
+    static YES: OnceLock<bool> = OnceLock::new();
+    *YES.get_or_init(|| {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    })
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{Activation, Op, Start, Then};
+    use crate::nn::activation::simd;
+    use std::arch::x86_64::*;
+
+    /// Rows of a register tile.
+    const MR: usize = 6;
+    /// Columns of a register tile (two 8-lane vectors).
+    const NR: usize = 16;
+    /// Rows of `C` per block: its `A` rows stay in L1/L2 while every column
+    /// strip of `B` passes over them.
+    const MC: usize = 96;
+    /// Reduction steps per block when `A` is read transposed (weight
+    /// gradients, where the reduction runs over thousands of rows): keeps the
+    /// block of both operands in L2.
+    const KC: usize = 256;
+
+    /// Lanes `0..w` set.
+    #[inline(always)]
+    unsafe fn mask(w: usize) -> __m256i {
+        let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(w.min(8) as i32), lanes)
+    }
+
+    #[inline(always)]
+    unsafe fn load<const FULL: bool>(p: *const f32, m: __m256i) -> __m256 {
+        if FULL {
+            _mm256_loadu_ps(p)
+        } else {
+            _mm256_maskload_ps(p, m)
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn store<const FULL: bool>(p: *mut f32, m: __m256i, v: __m256) {
+        if FULL {
+            _mm256_storeu_ps(p, v)
+        } else {
+            _mm256_maskstore_ps(p, m, v)
+        }
+    }
+
+    /// Where a tile's accumulators start.
+    #[derive(Clone, Copy)]
+    enum TileStart {
+        Zero,
+        /// The tile's current values in `C`.
+        Load,
+        /// The bias, at the tile's first column.
+        Bias(*const f32),
+    }
+
+    /// What a tile does before its store; `y` (laid out like `C`) for the
+    /// derivatives.
+    #[derive(Clone, Copy)]
+    enum Epi {
+        Store,
+        Tanh,
+        Relu,
+        TanhGrad,
+        ReluGrad,
+    }
+
+    impl Epi {
+        fn of(then: Then) -> (Epi, *const f32) {
+            let none = std::ptr::null();
+            match then {
+                Then::Store | Then::Act(Activation::Identity) => (Epi::Store, none),
+                Then::ActGrad(Activation::Identity, _) => (Epi::Store, none),
+                Then::Act(Activation::Tanh) => (Epi::Tanh, none),
+                Then::Act(Activation::Relu) => (Epi::Relu, none),
+                Then::ActGrad(Activation::Tanh, y) => (Epi::TanhGrad, y.as_ptr()),
+                Then::ActGrad(Activation::Relu, y) => (Epi::ReluGrad, y.as_ptr()),
+            }
+        }
+    }
+
+    /// Where a tile writes: `C` and, for the derivatives, the matching
+    /// element of `y` (null otherwise, and then never read).
+    #[derive(Clone, Copy)]
+    struct Out {
+        c: *mut f32,
+        y: *const f32,
+        epi: Epi,
+    }
+
+    impl Out {
+        #[inline(always)]
+        fn add(self, off: usize) -> Out {
+            Out {
+                c: self.c.wrapping_add(off),
+                y: self.y.wrapping_add(off),
+                epi: self.epi,
+            }
+        }
+    }
+
+    /// `C[R, NV·8 (masked to cols)] = then(start + Σ_{p<k} A[r, p] · B[p, ·])`.
+    ///
+    /// # Safety
+    /// Pointers at the tile's origin; the strides and `cols` describe memory
+    /// the caller owns.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile<const R: usize, const NV: usize, const FULL: bool>(
+        k: usize,
+        a: *const f32,
+        a_row: usize,
+        a_step: usize,
+        b: *const f32,
+        ldb: usize,
+        out: Out,
+        ldc: usize,
+        cols: usize,
+        start: TileStart,
+    ) {
+        let c = out.c;
+        let masks = [mask(cols), mask(cols.saturating_sub(8))];
+        let mut acc = [[_mm256_setzero_ps(); NV]; R];
+        match start {
+            TileStart::Zero => {}
+            TileStart::Load => {
+                for (r, row) in acc.iter_mut().enumerate() {
+                    for (v, x) in row.iter_mut().enumerate() {
+                        *x = load::<FULL>(c.add(r * ldc + 8 * v), masks[v]);
+                    }
+                }
+            }
+            TileStart::Bias(bias) => {
+                for v in 0..NV {
+                    let x = load::<FULL>(bias.add(8 * v), masks[v]);
+                    for row in acc.iter_mut() {
+                        row[v] = x;
+                    }
+                }
+            }
+        }
+        let (mut ap, mut bp) = (a, b);
+        for _ in 0..k {
+            let mut bv = [_mm256_setzero_ps(); NV];
+            for (v, x) in bv.iter_mut().enumerate() {
+                *x = load::<FULL>(bp.add(8 * v), masks[v]);
+            }
+            for (r, row) in acc.iter_mut().enumerate() {
+                let av = _mm256_broadcast_ss(&*ap.add(r * a_row));
+                for (x, bx) in row.iter_mut().zip(&bv) {
+                    *x = _mm256_fmadd_ps(av, *bx, *x);
+                }
+            }
+            ap = ap.add(a_step);
+            bp = bp.add(ldb);
+        }
+        for (r, row) in acc.iter().enumerate() {
+            for (v, x) in row.iter().enumerate() {
+                let at = r * ldc + 8 * v;
+                let x = match out.epi {
+                    Epi::Store => *x,
+                    Epi::Tanh => simd::tanh8(*x),
+                    Epi::Relu => simd::relu8(*x),
+                    Epi::TanhGrad => simd::tanh_grad8(load::<FULL>(out.y.add(at), masks[v]), *x),
+                    Epi::ReluGrad => simd::relu_grad8(load::<FULL>(out.y.add(at), masks[v]), *x),
+                };
+                store::<FULL>(c.add(at), masks[v], x);
+            }
+        }
+    }
+
+    /// One column strip of up to 16 columns, rows `0..rows`, in tiles of 6.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn strip<const NV: usize, const FULL: bool>(
+        op: &Op,
+        k: usize,
+        a: *const f32,
+        b: *const f32,
+        c: Out,
+        rows: usize,
+        cols: usize,
+        start: TileStart,
+    ) {
+        let n = op.n;
+        macro_rules! t {
+            ($r:literal, $i:expr) => {
+                tile::<$r, NV, FULL>(
+                    k,
+                    a.add($i * op.a_row),
+                    op.a_row,
+                    op.a_step,
+                    b,
+                    op.ldb,
+                    c.add($i * n),
+                    n,
+                    cols,
+                    start,
+                )
+            };
+        }
+        let mut i = 0;
+        while i + MR <= rows {
+            t!(6, i);
+            i += MR;
+        }
+        match rows - i {
+            0 => {}
+            1 => t!(1, i),
+            2 => t!(2, i),
+            3 => t!(3, i),
+            4 => t!(4, i),
+            _ => t!(5, i),
+        }
+    }
+
+    /// Every column strip over rows `0..rows` of a block; `start(j)` says
+    /// where the strip at column `j` starts.
+    #[inline(always)]
+    unsafe fn block(
+        op: &Op,
+        k: usize,
+        a: *const f32,
+        b: *const f32,
+        c: Out,
+        rows: usize,
+        start: impl Fn(usize) -> TileStart,
+    ) {
+        let n = op.n;
+        let mut j = 0;
+        while j + NR <= n {
+            strip::<2, true>(op, k, a, b.add(j), c.add(j), rows, NR, start(j));
+            j += NR;
+        }
+        let (cols, (b, c), s) = (n - j, (b.add(j), c.add(j)), start(j));
+        match cols {
+            0 => {}
+            1..=7 => strip::<1, false>(op, k, a, b, c, rows, cols, s),
+            8 => strip::<1, true>(op, k, a, b, c, rows, cols, s),
+            _ => strip::<2, false>(op, k, a, b, c, rows, cols, s),
+        }
+    }
+
+    /// # Safety
+    /// As [`Op::run`]; the CPU has AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn run(op: &Op, c: *mut f32, start: Start, then: Then) {
+        let (m, n, k) = (op.m, op.n, op.k);
+        let (epi, y) = Epi::of(then);
+        let c = Out { c, y, epi };
+        let first = |col: usize| match start {
+            Start::Zero => TileStart::Zero,
+            Start::Acc => TileStart::Load,
+            Start::Bias(bias) => TileStart::Bias(bias.as_ptr().add(col)),
+        };
+        if op.a_row == 1 && op.a_step != 1 {
+            // A read transposed: the reduction is long (rows of a batch);
+            // block it so both operands' rows of a block stay in L2, later
+            // blocks adding on to what the earlier ones stored.
+            assert!(
+                matches!(epi, Epi::Store),
+                "no epilogue on a blocked reduction"
+            );
+            let mut p = 0;
+            loop {
+                let kc = KC.min(k - p);
+                let (a, b) = (op.a.add(p * op.a_step), op.b.add(p * op.ldb));
+                if p == 0 {
+                    block(op, kc, a, b, c, m, first);
+                } else {
+                    block(op, kc, a, b, c, m, |_| TileStart::Load);
+                }
+                p += kc;
+                if p >= k {
+                    return;
+                }
+            }
+        }
+        let mut i = 0;
+        while i < m {
+            let rows = MC.min(m - i);
+            block(
+                op,
+                k,
+                op.a.add(i * op.a_row),
+                op.b,
+                c.add(i * n),
+                rows,
+                first,
+            );
+            i += rows;
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn naive(a: &[f32], b: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
+    fn naive(a: &[f32], b: &[f32], m: usize, k: usize, n: usize) -> Vec<f64> {
         let mut c = vec![0.0; m * n];
         for i in 0..m {
             for j in 0..n {
-                c[i * n + j] = (0..k).map(|p| a[i * k + p] * b[p * n + j]).sum();
+                c[i * n + j] = (0..k)
+                    .map(|p| a[i * k + p] as f64 * b[p * n + j] as f64)
+                    .sum();
             }
         }
         c
@@ -98,23 +572,134 @@ mod tests {
         }
         t
     }
+    fn close(got: &[f32], want: &[f64], k: usize) -> bool {
+        let tol = 1e-5 * (k as f64 + 1.0);
+        got.iter()
+            .zip(want)
+            .all(|(p, q)| (*p as f64 - q).abs() < tol * (1.0 + q.abs()))
+    }
 
     #[test]
     fn three_layouts_match_naive_product() {
-        let (m, k, n) = (7, 5, 3);
+        three_layouts(false);
+        FALLBACK.set(true);
+        three_layouts(true);
+        FALLBACK.set(false);
+    }
+
+    fn three_layouts(fallback: bool) {
+        // Shapes on both sides of every tile edge (6 rows, 8 / 16 columns,
+        // 96-row blocks, 256-step reduction blocks), and empty reductions.
+        let shapes = [
+            (7, 5, 3),
+            (1, 1, 1),
+            (6, 12, 16),
+            (13, 100, 100),
+            (97, 12, 8),
+            (5, 0, 9),
+            (300, 17, 6),
+            (2, 64, 1),
+            (11, 7, 25),
+        ];
+        for &(m, k, n) in &shapes {
+            let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+            let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
+            let bias: Vec<f32> = (0..n).map(|i| i as f32 * 0.5 - 1.0).collect();
+            let want = naive(&a, &b, m, k, n);
+            let ok = |c: &[f32]| close(c, &want, k);
+            // Garbage in dst must not leak into a non-accumulating product.
+            let mut c = vec![f32::NAN; m * n];
+            matmul(&mut c, &a, &b, m, k, n, false);
+            assert!(ok(&c), "nn {m}x{k}x{n} (fallback: {fallback})");
+            let mut c = vec![f32::NAN; m * n];
+            matmul_tn(&mut c, &transpose(&a, m, k), &b, k, m, n, false);
+            assert!(ok(&c), "tn {m}x{k}x{n}");
+            let mut c = vec![f32::NAN; m * n];
+            matmul_nt(&mut c, &a, &transpose(&b, k, n), m, k, n, false);
+            assert!(ok(&c), "nt {m}x{k}x{n}");
+            // Accumulation adds on top; the bias starts every row.
+            matmul(&mut c, &a, &b, m, k, n, true);
+            let twice: Vec<f64> = want.iter().map(|v| 2.0 * v).collect();
+            assert!(close(&c, &twice, k), "acc {m}x{k}x{n}");
+            matmul_tn(&mut c, &transpose(&a, m, k), &b, k, m, n, true);
+            let thrice: Vec<f64> = want.iter().map(|v| 3.0 * v).collect();
+            assert!(close(&c, &thrice, k), "tn acc {m}x{k}x{n}");
+            let mut c = vec![f32::NAN; m * n];
+            matmul_start(&mut c, &a, &b, m, k, n, Start::Bias(&bias));
+            let with_bias: Vec<f64> = (0..m * n).map(|i| want[i] + bias[i % n] as f64).collect();
+            assert!(close(&c, &with_bias, k), "bias {m}x{k}x{n}");
+        }
+    }
+
+    #[test]
+    fn fused_activations_equal_the_separate_pass_bit_for_bit() {
+        fused_activations();
+        FALLBACK.set(true);
+        fused_activations();
+        FALLBACK.set(false);
+    }
+
+    fn fused_activations() {
+        for &(m, k, n) in &[(13, 100, 100), (7, 12, 5), (9, 6, 17)] {
+            let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+            let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
+            let y: Vec<f32> = (0..m * n).map(|i| (i as f32 * 0.29).sin()).collect();
+            let bias: Vec<f32> = (0..n).map(|i| i as f32 * 0.1 - 0.5).collect();
+            for act in [Activation::Tanh, Activation::Relu, Activation::Identity] {
+                let mut sep = vec![0.0; m * n];
+                matmul_start(&mut sep, &a, &b, m, k, n, Start::Bias(&bias));
+                let mut grad = sep.clone();
+                act.forward(&mut sep);
+                act.backward(&y, &mut grad);
+                let mut fused = vec![f32::NAN; m * n];
+                let start = Start::Bias(&bias);
+                matmul_then(&mut fused, &a, &b, m, k, n, start, Then::Act(act));
+                assert_eq!(fused, sep, "{act:?} forward {m}x{k}x{n}");
+                let then = Then::ActGrad(act, &y);
+                matmul_then(&mut fused, &a, &b, m, k, n, start, then);
+                assert_eq!(fused, grad, "{act:?} backward {m}x{k}x{n}");
+                let mut nt = vec![f32::NAN; m * n];
+                matmul_nt_then(&mut nt, &a, &transpose(&b, k, n), m, k, n, false, then);
+                let mut want = vec![0.0; m * n];
+                matmul(&mut want, &a, &b, m, k, n, false);
+                act.backward(&y, &mut want);
+                assert_eq!(nt, want, "{act:?} nt backward {m}x{k}x{n}");
+            }
+        }
+    }
+
+    #[test]
+    fn long_transposed_reduction_is_blocked_exactly() {
+        // Weight-gradient shape: the reduction (rows of a batch) spans several
+        // 256-step blocks; the result equals one sequential sum per element.
+        let (k, m, n) = (1000, 12, 100);
+        let a: Vec<f32> = (0..k * m).map(|i| (i as f32 * 0.013).sin()).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.007).cos()).collect();
+        let mut c = vec![0.0; m * n];
+        matmul_tn(&mut c, &a, &b, k, m, n, false);
+        let want = naive(&transpose(&a, k, m), &b, m, k, n);
+        assert!(close(&c, &want, k));
+    }
+
+    #[test]
+    fn a_result_does_not_depend_on_the_row_split() {
+        let (m, k, n) = (50, 100, 100);
         let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
         let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
-        let want = naive(&a, &b, m, k, n);
-        let mut c = vec![0.0; m * n];
-        matmul(&mut c, &a, &b, m, k, n, false);
-        let close = |x: &[f32]| x.iter().zip(&want).all(|(p, q)| (p - q).abs() < 1e-5);
-        assert!(close(&c));
-        matmul_tn(&mut c, &transpose(&a, m, k), &b, k, m, n, false);
-        assert!(close(&c));
-        matmul_nt(&mut c, &a, &transpose(&b, k, n), m, k, n, false);
-        assert!(close(&c));
-        // Accumulation adds on top.
-        matmul(&mut c, &a, &b, m, k, n, true);
-        assert!(c.iter().zip(&want).all(|(p, q)| (p - 2.0 * q).abs() < 1e-5));
+        let mut whole = vec![0.0; m * n];
+        matmul(&mut whole, &a, &b, m, k, n, false);
+        let mut parts = vec![0.0; m * n];
+        let cut = 23;
+        matmul(&mut parts[..cut * n], &a[..cut * k], &b, cut, k, n, false);
+        matmul(
+            &mut parts[cut * n..],
+            &a[cut * k..],
+            &b,
+            m - cut,
+            k,
+            n,
+            false,
+        );
+        assert_eq!(whole, parts);
     }
 }

@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::activation::Activation;
-use super::linalg::{matmul, matmul_nt, matmul_tn};
+use super::linalg::{matmul_nt_then, matmul_then, matmul_tn, Start, Then};
 use crate::error::{check_len, Error, Result};
 use crate::rng::{normal, uniform, Rng};
 
@@ -114,6 +114,13 @@ impl MlpCache {
     /// The output of the last forward pass, `[batch, out]`.
     pub fn output(&self) -> &[f32] {
         self.acts.last().map(|v| v.as_slice()).unwrap_or(&[])
+    }
+    /// `[batch, out]` room for the loss gradient w.r.t. the output of the
+    /// last forward, for a caller that computes it in place (no copy of a
+    /// `dy` buffer); then [`Mlp::backward_cached`].
+    pub fn output_grad_mut(&mut self, out: usize) -> &mut [f32] {
+        resize(&mut self.delta, self.batch * out);
+        &mut self.delta
     }
 }
 
@@ -254,17 +261,15 @@ impl Mlp {
             let out = &mut rest[0];
             resize(out, batch * l.fan_out);
             let bias = &self.params[l.b..l.b + l.fan_out];
-            // [batch, fan_out] = bias broadcast, then += x · W
-            out.chunks_exact_mut(l.fan_out)
-                .for_each(|row| row.copy_from_slice(bias));
             let w = &self.params[l.w..l.w + l.fan_in * l.fan_out];
-            matmul(out, input, w, batch, l.fan_in, l.fan_out, true);
             let act = if i + 1 == n {
                 self.config.output
             } else {
                 self.config.hidden
             };
-            act.forward(out);
+            // [batch, fan_out] = act(bias + x[batch, fan_in] · W[fan_in, fan_out])
+            let (start, then) = (Start::Bias(bias), Then::Act(act));
+            matmul_then(out, input, w, batch, l.fan_in, l.fan_out, start, then);
         }
         &cache.acts[n]
     }
@@ -282,48 +287,58 @@ impl Mlp {
         dx: Option<&mut [f32]>,
     ) {
         assert_eq!(grads.len(), self.params.len(), "mlp backward: grads shape");
-        self.backward_into(cache, dy, Some(grads), dx);
+        self.backward_into(cache, Some(dy), Some(grads), dx);
+    }
+
+    /// [`Mlp::backward`] with the output gradient already written into
+    /// [`MlpCache::output_grad_mut`].
+    pub fn backward_cached(&self, cache: &mut MlpCache, grads: &mut [f32], dx: Option<&mut [f32]>) {
+        assert_eq!(grads.len(), self.params.len(), "mlp backward: grads shape");
+        assert_eq!(
+            cache.delta.len(),
+            cache.batch * self.output_dim(),
+            "mlp backward: output gradient not written"
+        );
+        self.backward_into(cache, None, Some(grads), dx);
     }
 
     /// The input gradient `dx: [batch, in]` of the last forward on `cache`
     /// alone, skipping the parameter gradients (a critic differentiated with
     /// respect to its action input, as in SAC's actor step).
     pub fn backward_input(&self, cache: &mut MlpCache, dy: &[f32], dx: &mut [f32]) {
-        self.backward_into(cache, dy, None, Some(dx));
+        self.backward_into(cache, Some(dy), None, Some(dx));
     }
 
     fn backward_into(
         &self,
         cache: &mut MlpCache,
-        dy: &[f32],
+        dy: Option<&[f32]>,
         mut grads: Option<&mut [f32]>,
         dx: Option<&mut [f32]>,
     ) {
         let batch = cache.batch;
         let n = self.layers.len();
-        assert_eq!(
-            dy.len(),
-            batch * self.output_dim(),
-            "mlp backward: dy shape"
-        );
         let MlpCache {
             acts,
             delta,
             delta_next,
             ..
         } = cache;
-        resize(delta, dy.len());
-        delta.copy_from_slice(dy);
+        if let Some(dy) = dy {
+            assert_eq!(
+                dy.len(),
+                batch * self.output_dim(),
+                "mlp backward: dy shape"
+            );
+            resize(delta, dy.len());
+            delta.copy_from_slice(dy);
+        }
         let want_dx = dx.is_some();
+        // delta: [batch, out], now w.r.t. the last layer's pre-activation;
+        // the hidden layers' derivatives are fused into the products below.
+        self.config.output.backward(&acts[n], delta);
         for i in (0..n).rev() {
             let l = self.layers[i];
-            let act = if i + 1 == n {
-                self.config.output
-            } else {
-                self.config.hidden
-            };
-            // delta: [batch, fan_out], now w.r.t. the pre-activation.
-            act.backward(&acts[i + 1], delta);
             if let Some(grads) = grads.as_deref_mut() {
                 let (gw, gb) = grads[l.w..l.b + l.fan_out].split_at_mut(l.fan_in * l.fan_out);
                 // dW[fan_in, fan_out] += xᵀ · delta
@@ -333,10 +348,17 @@ impl Mlp {
                 }
             }
             if i > 0 || want_dx {
-                // dX[batch, fan_in] = delta · Wᵀ
+                // dX[batch, fan_in] = delta · Wᵀ, times the derivative of the
+                // activation that made X (none on the network's input).
                 resize(delta_next, batch * l.fan_in);
                 let w = &self.params[l.w..l.w + l.fan_in * l.fan_out];
-                matmul_nt(delta_next, delta, w, batch, l.fan_out, l.fan_in, false);
+                let then = if i > 0 {
+                    Then::ActGrad(self.config.hidden, &acts[i])
+                } else {
+                    Then::Store
+                };
+                let (fo, fi) = (l.fan_out, l.fan_in);
+                matmul_nt_then(delta_next, delta, w, batch, fo, fi, false, then);
                 std::mem::swap(delta, delta_next);
             }
         }

@@ -276,11 +276,12 @@ impl Ppo {
                 gather(&ro.logp, 1, idx, &mut lp_old);
                 gather(&adv, 1, idx, &mut ad);
                 gather(&ro.returns, 1, idx, &mut ret);
-                let threads = self.threads;
                 let (value, v_opt, v_cache) = (&mut self.value, &mut self.v_opt, &mut self.v_cache);
                 let (xr, retr, gv) = (&x, &ret, &mut g_v);
-                let mut value_job = Some(move || {
-                    value_step(
+                let mut vl = 0.0;
+                let vl_out = &mut vl;
+                let value_job = move || {
+                    *vl_out = value_step(
                         value,
                         v_opt,
                         v_cache,
@@ -290,66 +291,61 @@ impl Ppo {
                         c.value_coef,
                         c.max_grad_norm,
                     )
-                });
-                let (vl, (s, gn)) = std::thread::scope(|sc| {
-                    // The value network trains beside the policy when there is a thread for it.
-                    let handle = if threads > 1 {
-                        value_job.take().map(|j| sc.spawn(j))
+                };
+                let (policy, pi_cache) = (&mut self.policy, &mut self.pi_cache);
+                let (pi_opt, std_opt) = (&mut self.pi_opt, &mut self.std_opt);
+                let (g_pi, g_std, hook) = (&mut g_pi, &mut g_std, &mut hook);
+                let (x, u, lp_old, ad) = (&x, &u, &lp_old, &ad);
+                let mut out = None;
+                let out_ref = &mut out;
+                let policy_job = move || {
+                    // Policy: [m, in] -> mean [m, a]
+                    let mean = policy.net.forward(x, m, pi_cache).to_vec();
+                    let mut lp_new = vec![0.0; m];
+                    gaussian_log_prob(&mean, &policy.log_std, u, &mut lp_new);
+                    let mut dlogp = vec![0.0; m];
+                    let s = clipped_surrogate(
+                        &lp_new,
+                        lp_old,
+                        ad,
+                        c.clip,
+                        c.surrogate_coef,
+                        &mut dlogp,
+                    );
+                    let mut dmean = vec![0.0; m * a];
+                    g_pi.fill(0.0);
+                    g_std.fill(0.0);
+                    gaussian_log_prob_backward(
+                        &mean,
+                        &policy.log_std,
+                        u,
+                        &dlogp,
+                        &mut dmean,
+                        g_std,
+                    );
+                    // entropy bonus: ∂H/∂log_std = 1
+                    g_std.iter_mut().for_each(|g| *g -= c.entropy_coef);
+                    let mut dx = if hook.is_some() {
+                        vec![0.0; m * inp]
                     } else {
-                        None
+                        vec![]
                     };
-                    let (s, gn) = {
-                        // Policy: [m, in] -> mean [m, a]
-                        let mean = self.policy.net.forward(&x, m, &mut self.pi_cache).to_vec();
-                        let mut lp_new = vec![0.0; m];
-                        gaussian_log_prob(&mean, &self.policy.log_std, &u, &mut lp_new);
-                        let mut dlogp = vec![0.0; m];
-                        let s = clipped_surrogate(
-                            &lp_new,
-                            &lp_old,
-                            &ad,
-                            c.clip,
-                            c.surrogate_coef,
-                            &mut dlogp,
-                        );
-                        let mut dmean = vec![0.0; m * a];
-                        g_pi.fill(0.0);
-                        g_std.fill(0.0);
-                        gaussian_log_prob_backward(
-                            &mean,
-                            &self.policy.log_std,
-                            &u,
-                            &dlogp,
-                            &mut dmean,
-                            &mut g_std,
-                        );
-                        // entropy bonus: ∂H/∂log_std = 1
-                        g_std.iter_mut().for_each(|g| *g -= c.entropy_coef);
-                        let mut dx = if hook.is_some() {
-                            vec![0.0; m * inp]
-                        } else {
-                            vec![]
-                        };
-                        self.policy.net.backward(
-                            &mut self.pi_cache,
-                            &dmean,
-                            &mut g_pi,
-                            if hook.is_some() { Some(&mut dx) } else { None },
-                        );
-                        if let Some(h) = hook.as_mut() {
-                            h(epoch, idx, &dx);
-                        }
-                        let gn = clip_global_norm(&mut [&mut g_pi, &mut g_std], c.max_grad_norm);
-                        self.pi_opt.step(&mut self.policy.net.params, &g_pi);
-                        self.std_opt.step(&mut self.policy.log_std, &g_std);
-                        (s, gn)
-                    };
-                    let vl = match handle {
-                        Some(h) => h.join().expect("value update thread panicked"),
-                        None => (value_job.take().expect("value step runs once"))(),
-                    };
-                    (vl, (s, gn))
-                });
+                    let want_dx = hook.is_some();
+                    policy
+                        .net
+                        .backward(pi_cache, &dmean, g_pi, want_dx.then_some(&mut dx[..]));
+                    if let Some(h) = hook.as_mut() {
+                        h(epoch, idx, &dx);
+                    }
+                    let gn = clip_global_norm(&mut [g_pi, g_std], c.max_grad_norm);
+                    pi_opt.step(&mut policy.net.params, g_pi);
+                    std_opt.step(&mut policy.log_std, g_std);
+                    *out_ref = Some((s, gn));
+                };
+                // The value network trains beside the policy when there is a thread for it.
+                // (The policy step stays on this thread: the input-gradient hook need not be Send.)
+                crate::par::join(self.threads, value_job, policy_job);
+                let (s, gn) = out.expect("the policy step ran");
 
                 stats.policy_loss += s.loss;
                 stats.value_loss += vl;
