@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::activation::Activation;
-use super::linalg::{matmul_nt_then, matmul_then, matmul_tn, Start, Then};
+use super::linalg::{matmul_then, matmul_tn, Start, Then};
 use crate::error::{check_len, Error, Result};
 use crate::rng::{normal, uniform, Rng};
 
@@ -96,14 +96,27 @@ pub struct Mlp {
     pub params: Vec<f32>,
 }
 
+/// Rows that go through all layers together. Why: a layer-by-layer pass over
+/// a whole batch of thousands of rows writes each `[batch, width]`
+/// intermediate out to L3 and reads it back for the next layer; a chunk's
+/// intermediates for every layer stay in L2. 256 is also the linalg
+/// kernels' reduction block, so a weight gradient summed chunk by chunk is
+/// bit-identical to one summed over the whole batch at once.
+const CHUNK: usize = 256;
+
 /// Buffers a forward pass fills and its backward pass reads.
 #[derive(Clone, Debug, Default)]
 pub struct MlpCache {
     batch: usize,
     /// `acts[0]` = input `[batch, sizes[0]]`, `acts[l+1]` = output of layer `l`.
     acts: Vec<Vec<f32>>,
+    /// `[batch, out]` an output gradient written in place ([`MlpCache::output_grad_mut`]).
+    dy: Vec<f32>,
+    /// `[CHUNK, width]` a chunk's gradient w.r.t. a layer's output, and the next one.
     delta: Vec<f32>,
     delta_next: Vec<f32>,
+    /// `wt[l]: [fan_out, fan_in]` layer `l`'s weight transposed, for the input gradients.
+    wt: Vec<Vec<f32>>,
 }
 
 impl MlpCache {
@@ -119,8 +132,8 @@ impl MlpCache {
     /// last forward, for a caller that computes it in place (no copy of a
     /// `dy` buffer); then [`Mlp::backward_cached`].
     pub fn output_grad_mut(&mut self, out: usize) -> &mut [f32] {
-        resize(&mut self.delta, self.batch * out);
-        &mut self.delta
+        resize(&mut self.dy, self.batch * out);
+        &mut self.dy
     }
 }
 
@@ -256,20 +269,25 @@ impl Mlp {
         resize(&mut cache.acts[0], x.len());
         cache.acts[0].copy_from_slice(x);
         for (i, l) in self.layers.iter().enumerate() {
-            let (prev, rest) = cache.acts.split_at_mut(i + 1);
-            let input = &prev[i];
-            let out = &mut rest[0];
-            resize(out, batch * l.fan_out);
-            let bias = &self.params[l.b..l.b + l.fan_out];
-            let w = &self.params[l.w..l.w + l.fan_in * l.fan_out];
-            let act = if i + 1 == n {
-                self.config.output
-            } else {
-                self.config.hidden
-            };
-            // [batch, fan_out] = act(bias + x[batch, fan_in] · W[fan_in, fan_out])
-            let (start, then) = (Start::Bias(bias), Then::Act(act));
-            matmul_then(out, input, w, batch, l.fan_in, l.fan_out, start, then);
+            resize(&mut cache.acts[i + 1], batch * l.fan_out);
+        }
+        for r0 in (0..batch).step_by(CHUNK) {
+            let rows = CHUNK.min(batch - r0);
+            for (i, l) in self.layers.iter().enumerate() {
+                let (prev, rest) = cache.acts.split_at_mut(i + 1);
+                let input = &prev[i][r0 * l.fan_in..(r0 + rows) * l.fan_in];
+                let out = &mut rest[0][r0 * l.fan_out..(r0 + rows) * l.fan_out];
+                let bias = &self.params[l.b..l.b + l.fan_out];
+                let w = &self.params[l.w..l.w + l.fan_in * l.fan_out];
+                let act = if i + 1 == n {
+                    self.config.output
+                } else {
+                    self.config.hidden
+                };
+                // [rows, fan_out] = act(bias + x[rows, fan_in] · W[fan_in, fan_out])
+                let (start, then) = (Start::Bias(bias), Then::Act(act));
+                matmul_then(out, input, w, rows, l.fan_in, l.fan_out, start, then);
+            }
         }
         &cache.acts[n]
     }
@@ -295,7 +313,7 @@ impl Mlp {
     pub fn backward_cached(&self, cache: &mut MlpCache, grads: &mut [f32], dx: Option<&mut [f32]>) {
         assert_eq!(grads.len(), self.params.len(), "mlp backward: grads shape");
         assert_eq!(
-            cache.delta.len(),
+            cache.dy.len(),
             cache.batch * self.output_dim(),
             "mlp backward: output gradient not written"
         );
@@ -320,50 +338,71 @@ impl Mlp {
         let n = self.layers.len();
         let MlpCache {
             acts,
+            dy: dy_in_place,
             delta,
             delta_next,
+            wt,
             ..
         } = cache;
-        if let Some(dy) = dy {
-            assert_eq!(
-                dy.len(),
-                batch * self.output_dim(),
-                "mlp backward: dy shape"
-            );
-            resize(delta, dy.len());
-            delta.copy_from_slice(dy);
-        }
+        let out_dim = self.output_dim();
+        let dy = dy.unwrap_or(dy_in_place);
+        assert_eq!(dy.len(), batch * out_dim, "mlp backward: dy shape");
         let want_dx = dx.is_some();
-        // delta: [batch, out], now w.r.t. the last layer's pre-activation;
-        // the hidden layers' derivatives are fused into the products below.
-        self.config.output.backward(&acts[n], delta);
-        for i in (0..n).rev() {
-            let l = self.layers[i];
-            if let Some(grads) = grads.as_deref_mut() {
-                let (gw, gb) = grads[l.w..l.b + l.fan_out].split_at_mut(l.fan_in * l.fan_out);
-                // dW[fan_in, fan_out] += xᵀ · delta
-                matmul_tn(gw, &acts[i], delta, batch, l.fan_in, l.fan_out, true);
-                for row in delta.chunks_exact(l.fan_out) {
-                    gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
+        let widest = self.config.sizes.iter().copied().max().unwrap_or(0);
+        resize(delta, CHUNK.min(batch) * widest);
+        resize(delta_next, CHUNK.min(batch) * widest);
+        wt.resize_with(n, Vec::new);
+        for (i, l) in self.layers.iter().enumerate() {
+            if i > 0 || want_dx {
+                // wt[i][q, p] = W[p, q]
+                let w = &self.params[l.w..l.w + l.fan_in * l.fan_out];
+                resize(&mut wt[i], w.len());
+                for (p, row) in w.chunks_exact(l.fan_out).enumerate() {
+                    for (q, &v) in row.iter().enumerate() {
+                        wt[i][q * l.fan_in + p] = v;
+                    }
                 }
             }
-            if i > 0 || want_dx {
-                // dX[batch, fan_in] = delta · Wᵀ, times the derivative of the
-                // activation that made X (none on the network's input).
-                resize(delta_next, batch * l.fan_in);
-                let w = &self.params[l.w..l.w + l.fan_in * l.fan_out];
-                let then = if i > 0 {
-                    Then::ActGrad(self.config.hidden, &acts[i])
-                } else {
-                    Then::Store
-                };
-                let (fo, fi) = (l.fan_out, l.fan_in);
-                matmul_nt_then(delta_next, delta, w, batch, fo, fi, false, then);
-                std::mem::swap(delta, delta_next);
-            }
         }
-        if let Some(dx) = dx {
-            dx.copy_from_slice(delta);
+        let mut dx = dx;
+        for r0 in (0..batch).step_by(CHUNK) {
+            let rows = CHUNK.min(batch - r0);
+            let chunk = |w: usize| r0 * w..(r0 + rows) * w;
+            // delta: [rows, out], then w.r.t. the last layer's pre-activation;
+            // the hidden layers' derivatives are fused into the products below.
+            let d = &mut delta[..rows * out_dim];
+            d.copy_from_slice(&dy[chunk(out_dim)]);
+            self.config.output.backward(&acts[n][chunk(out_dim)], d);
+            for i in (0..n).rev() {
+                let l = self.layers[i];
+                let (fi, fo) = (l.fan_in, l.fan_out);
+                let d = &delta[..rows * fo];
+                let x = &acts[i][chunk(fi)];
+                if let Some(grads) = grads.as_deref_mut() {
+                    let (gw, gb) = grads[l.w..l.b + fo].split_at_mut(fi * fo);
+                    // dW[fan_in, fan_out] += xᵀ · delta
+                    matmul_tn(gw, x, d, rows, fi, fo, true);
+                    for row in d.chunks_exact(fo) {
+                        gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
+                    }
+                }
+                if i > 0 || want_dx {
+                    // dX[rows, fan_in] = delta · Wᵀ, times the derivative of
+                    // the activation that made X (none on the network's input).
+                    let then = if i > 0 {
+                        Then::ActGrad(self.config.hidden, x)
+                    } else {
+                        Then::Store
+                    };
+                    let next = &mut delta_next[..rows * fi];
+                    matmul_then(next, d, &wt[i], rows, fo, fi, Start::Zero, then);
+                    std::mem::swap(delta, delta_next);
+                }
+            }
+            if let Some(dx) = dx.as_deref_mut() {
+                let w = self.input_dim();
+                dx[chunk(w)].copy_from_slice(&delta[..rows * w]);
+            }
         }
     }
 
@@ -418,6 +457,30 @@ mod tests {
         mlp.backward_input(&mut c, &dy, &mut alone);
         assert_eq!(full, alone);
         assert!(g.iter().any(|&v| v != 0.0));
+    }
+
+    #[test]
+    fn a_batch_of_several_chunks_equals_its_rows_one_by_one() {
+        let mut rng = seeded(4);
+        let mlp = Mlp::new(MlpConfig::new(7, &[33, 20], 3, Activation::Tanh), &mut rng).unwrap();
+        let b = 2 * CHUNK + 37;
+        let x: Vec<f32> = (0..b * 7).map(|_| normal(&mut rng)).collect();
+        let dy: Vec<f32> = (0..b * 3).map(|_| normal(&mut rng)).collect();
+        let mut c = MlpCache::default();
+        let y = mlp.forward(&x, b, &mut c).to_vec();
+        let (mut g, mut dx) = (mlp.zero_grads(), vec![0.0; b * 7]);
+        mlp.backward(&mut c, &dy, &mut g, Some(&mut dx));
+        let (mut g1, mut c1) = (mlp.zero_grads(), MlpCache::default());
+        for r in 0..b {
+            let y1 = mlp.forward(&x[r * 7..(r + 1) * 7], 1, &mut c1);
+            assert_eq!(y1, &y[r * 3..(r + 1) * 3], "row {r}");
+            let mut dx1 = [0.0; 7];
+            mlp.backward(&mut c1, &dy[r * 3..(r + 1) * 3], &mut g1, Some(&mut dx1));
+            assert_eq!(dx1, dx[r * 7..(r + 1) * 7], "row {r}");
+        }
+        for (a, b) in g.iter().zip(&g1) {
+            assert!((a - b).abs() < 1e-4 * (1.0 + a.abs()), "{a} vs {b}");
+        }
     }
 
     /// Loss = sum(coef ⊙ y); compares analytic with central finite differences.
