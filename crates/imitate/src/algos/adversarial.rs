@@ -12,7 +12,7 @@
 
 use std::time::Instant;
 
-use super::disc_step::{sample_rows, DiscOpt, DiscStep};
+use super::disc_step::{draw_rows, gather_rows, DiscOpt, DiscStep};
 use super::discriminator::SplitPass;
 use super::expert_data::{pairs, ExpertData};
 use super::learner::Learner;
@@ -136,15 +136,21 @@ impl AdversarialTrainer {
         let (mut idx_pi, mut idx_u, mut idx_l) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..cfg.updates {
             // x: [policy b | expert b | labeled b?, w]
-            x.clear();
-            sample_rows(pi_x, w, rows, b, rng, &mut x, &mut idx_pi);
-            sample_rows(&ex.unl, w, ex.n_unl, b, rng, &mut x, &mut idx_u);
+            draw_rows(rows, b, rng, &mut idx_pi);
+            draw_rows(ex.n_unl, b, rng, &mut idx_u);
             if labeled {
-                sample_rows(&ex.lab, w, ex.lab_y.len(), b, rng, &mut x, &mut idx_l);
+                draw_rows(ex.lab_y.len(), b, rng, &mut idx_l);
             } else {
                 idx_l.clear();
             }
-            let n = x.len() / w;
+            let sources = [
+                (pi_x, &idx_pi[..]),
+                (&ex.unl[..], &idx_u[..]),
+                (&ex.lab[..], &idx_l[..]),
+            ];
+            let n = idx_pi.len() + idx_u.len() + idx_l.len();
+            x.resize(n * w, 0.0);
+            gather_rows(&sources, w, self.threads, &mut x);
             pass.forward(disc, &x, n, self.threads);
             let step_codes: Vec<usize> = idx_pi.iter().map(|&r| codes[r]).collect();
             let mut dd = vec![0.0f32; n];

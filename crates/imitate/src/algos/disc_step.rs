@@ -190,12 +190,38 @@ pub fn sample_rows(
     out: &mut Vec<f32>,
     idx: &mut Vec<usize>,
 ) {
+    draw_rows(n_src, b, rng, idx);
+    let start = out.len();
+    out.resize(start + b * w, 0.0);
+    gather_rows(&[(src, idx)], w, 1, &mut out[start..]);
+}
+
+/// `b` row indices drawn uniformly (with replacement) from `0..n_src`.
+pub fn draw_rows(n_src: usize, b: usize, rng: &mut Rng, idx: &mut Vec<usize>) {
     idx.clear();
-    for _ in 0..b {
-        let i = rng.gen_range(0..n_src);
-        idx.push(i);
-        out.extend_from_slice(&src[i * w..(i + 1) * w]);
-    }
+    idx.extend((0..b).map(|_| rng.gen_range(0..n_src)));
+}
+
+/// `out: [Σ rows, w]` = the rows `idx` of each `(src: [_, w], idx)` in turn,
+/// copied by up to `threads` threads. Why in parallel: the rows are scattered
+/// over megabytes of demonstrations, so the copy waits on the cache misses of
+/// thousands of rows per update, serial time the second core can halve.
+pub fn gather_rows(parts: &[(&[f32], &[usize])], w: usize, threads: usize, out: &mut [f32]) {
+    let rows: Vec<&[f32]> = parts
+        .iter()
+        .flat_map(|&(src, idx)| idx.iter().map(move |&i| &src[i * w..(i + 1) * w]))
+        .collect();
+    assert_eq!(out.len(), rows.len() * w, "gather_rows: output shape");
+    let per = rows.len().div_ceil(threads.max(1)).max(1);
+    crate::par::scope(threads, |sc| {
+        for (o, r) in out.chunks_mut(per * w.max(1)).zip(rows.chunks(per)) {
+            sc.spawn(move || {
+                for (dst, src) in o.chunks_exact_mut(w.max(1)).zip(r) {
+                    dst.copy_from_slice(src);
+                }
+            });
+        }
+    });
 }
 
 /// `out = src + N(0, sigma²)` element-wise.
