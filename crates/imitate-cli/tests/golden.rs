@@ -8,10 +8,12 @@
 //! alter the numbers, and say so in the commit).
 //!
 //! Bit-identity holds only on a machine whose matrix kernels sum in the same
-//! order: the `gemm` crate picks its blocking from the CPU's caches. The
-//! recordings carry a fingerprint of the kernels (products of the loop's
-//! shapes); on a machine with another fingerprint the runs are compared to a
-//! stated tolerance instead, and the test says so.
+//! order: the project's AVX2 + FMA kernels sum every element in index order
+//! on any such CPU, but on a CPU without them the `gemm` crate does the work
+//! and picks its blocking from the caches. The recordings carry a
+//! fingerprint of the kernels (products of the loop's shapes); on a machine
+//! with another fingerprint the runs are compared to a stated tolerance
+//! instead, and the test says so.
 
 mod common;
 use common::imitate;

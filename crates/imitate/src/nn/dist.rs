@@ -10,10 +10,13 @@ pub fn gaussian_log_prob(mean: &[f32], log_std: &[f32], x: &[f32], logp: &mut [f
     let d = log_std.len();
     assert!(mean.len() == x.len() && mean.len() == logp.len() * d);
     let norm: f32 = log_std.iter().sum::<f32>() + d as f32 * HALF_LN_TAU;
+    // 1/σ once, not once per row (an `exp` per row and dimension was a
+    // visible share of a PPO epoch).
+    let inv_std: Vec<f32> = log_std.iter().map(|l| (-l).exp()).collect();
     for ((m, x), lp) in mean.chunks_exact(d).zip(x.chunks_exact(d)).zip(logp) {
         let mut q = 0.0;
         for j in 0..d {
-            let z = (x[j] - m[j]) * (-log_std[j]).exp();
+            let z = (x[j] - m[j]) * inv_std[j];
             q += z * z;
         }
         *lp = -0.5 * q - norm;
@@ -32,6 +35,7 @@ pub fn gaussian_log_prob_backward(
 ) {
     let d = log_std.len();
     assert!(mean.len() == x.len() && dmean.len() == mean.len() && dlogp.len() * d == mean.len());
+    let inv_vars: Vec<f32> = log_std.iter().map(|l| (-2.0 * l).exp()).collect();
     for (((m, x), &g), dm) in mean
         .chunks_exact(d)
         .zip(x.chunks_exact(d))
@@ -39,7 +43,7 @@ pub fn gaussian_log_prob_backward(
         .zip(dmean.chunks_exact_mut(d))
     {
         for j in 0..d {
-            let inv_var = (-2.0 * log_std[j]).exp();
+            let inv_var = inv_vars[j];
             let diff = x[j] - m[j];
             dm[j] += g * diff * inv_var;
             dlog_std[j] += g * (diff * diff * inv_var - 1.0);
