@@ -189,6 +189,16 @@ mod tests {
         let want: Vec<f32> = xs.iter().map(|&x| fast_tanh(x)).collect();
         tanh_slice(&mut xs);
         assert!(xs.iter().zip(&want).all(|(a, b)| (a - b).abs() < 1e-6));
+        // The vector path (what the matrix kernels' epilogue uses) against the true tanh.
+        let mut xs: Vec<f32> = (-200_000..=200_000).map(|i| i as f32 * 1e-4).collect();
+        let exact: Vec<f64> = xs.iter().map(|&x| (x as f64).tanh()).collect();
+        tanh_slice(&mut xs);
+        let worst = xs
+            .iter()
+            .zip(&exact)
+            .map(|(a, b)| (*a as f64 - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "vector path max error {worst}");
         let mut nan = [f32::NAN; 9];
         tanh_slice(&mut nan);
         assert!(nan.iter().all(|v| v.is_nan()), "NaN must stay visible");
