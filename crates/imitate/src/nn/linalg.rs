@@ -33,6 +33,17 @@ pub enum Start<'a> {
     Bias(&'a [f32]),
 }
 
+impl Start<'_> {
+    /// `Acc` if `acc`, else `Zero`.
+    pub fn adding(acc: bool) -> Self {
+        if acc {
+            Start::Acc
+        } else {
+            Start::Zero
+        }
+    }
+}
+
 /// What happens to each result element before it is stored: fusing a
 /// layer's activation (or its derivative) into the product saves a pass over
 /// a `[batch, width]` buffer that no longer fits in L1.
@@ -49,8 +60,7 @@ pub enum Then<'a> {
 
 /// `dst[m,n] (+)= a[m,k] · b[k,n]`.
 pub fn matmul(dst: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, acc: bool) {
-    let start = if acc { Start::Acc } else { Start::Zero };
-    matmul_then(dst, a, b, m, k, n, start, Then::Store);
+    matmul_then(dst, a, b, m, k, n, Start::adding(acc), Then::Store);
 }
 
 /// `dst[m,n] = start + a[m,k] · b[k,n]`.
@@ -112,9 +122,8 @@ pub fn matmul_tn(dst: &mut [f32], a: &[f32], b: &[f32], k: usize, m: usize, n: u
         b: b.as_ptr(),
         ldb: n,
     };
-    let start = if acc { Start::Acc } else { Start::Zero };
     // SAFETY: as in `matmul_then`.
-    unsafe { op.run(dst.as_mut_ptr(), start, Then::Store) }
+    unsafe { op.run(dst.as_mut_ptr(), Start::adding(acc), Then::Store) }
 }
 
 /// `dst[m,n] (+)= a · bᵀ` with `a` stored as `[m,k]` and `b` as `[n,k]`.
@@ -151,8 +160,7 @@ pub fn matmul_nt_then(
                 bt[p * n + j] = v;
             }
         }
-        let start = if acc { Start::Acc } else { Start::Zero };
-        matmul_then(dst, a, &bt, m, k, n, start, then);
+        matmul_then(dst, a, &bt, m, k, n, Start::adding(acc), then);
     });
 }
 
