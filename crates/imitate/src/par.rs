@@ -14,7 +14,7 @@
 
 use std::collections::HashMap;
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
@@ -118,7 +118,8 @@ struct Shared {
     epoch: AtomicU64,
     job: Mutex<Option<Arc<Job>>>,
     wake: Condvar,
-    parked: AtomicBool,
+    /// Workers waiting on `wake`.
+    parked: AtomicUsize,
 }
 
 /// `threads - 1` workers that help the calling thread.
@@ -134,7 +135,7 @@ impl Pool {
             epoch: AtomicU64::new(0),
             job: Mutex::new(None),
             wake: Condvar::new(),
-            parked: AtomicBool::new(false),
+            parked: AtomicUsize::new(0),
         });
         for i in 0..workers {
             let sh = shared.clone();
@@ -164,7 +165,7 @@ impl Pool {
         // SeqCst on both sides of epoch / parked: a worker that is about to
         // park and this publish must not both miss each other's store.
         sh.epoch.fetch_add(1, Ordering::SeqCst);
-        if sh.parked.load(Ordering::SeqCst) {
+        if sh.parked.load(Ordering::SeqCst) > 0 {
             // Take the lock so a worker between its check and its wait sees the notify.
             drop(sh.job.lock().unwrap_or_else(|e| e.into_inner()));
             sh.wake.notify_all();
@@ -199,11 +200,11 @@ fn worker(sh: &Shared) {
                 continue;
             }
             let mut g = sh.job.lock().unwrap_or_else(|e| e.into_inner());
-            sh.parked.store(true, Ordering::SeqCst);
+            sh.parked.fetch_add(1, Ordering::SeqCst);
             while sh.epoch.load(Ordering::SeqCst) == seen {
                 g = sh.wake.wait(g).unwrap_or_else(|e| e.into_inner());
             }
-            sh.parked.store(false, Ordering::Release);
+            sh.parked.fetch_sub(1, Ordering::SeqCst);
         }
         seen = sh.epoch.load(Ordering::Acquire);
         let job = sh.job.lock().unwrap_or_else(|e| e.into_inner()).clone();
@@ -304,13 +305,27 @@ mod tests {
 
     #[test]
     fn parked_workers_wake_up() {
-        let mut v = [0; 2];
-        std::thread::sleep(SPIN * 3);
-        scope(2, |sc| {
-            for x in v.iter_mut() {
-                sc.spawn(move || *x = 7);
-            }
-        });
-        assert_eq!(v, [7, 7]);
+        for threads in [2, 3] {
+            // Run once so the pool exists, let its workers park, then check
+            // that every one of them takes part again.
+            scope(threads, |sc| {
+                for _ in 0..threads {
+                    sc.spawn(|| {});
+                }
+            });
+            std::thread::sleep(SPIN * 3);
+            let seen = Mutex::new(std::collections::HashSet::new());
+            let seen = &seen;
+            scope(threads, |sc| {
+                for _ in 0..threads {
+                    sc.spawn(move || {
+                        seen.lock().unwrap().insert(std::thread::current().id());
+                        // Long enough that one thread cannot take every task.
+                        std::thread::sleep(Duration::from_millis(50));
+                    });
+                }
+            });
+            assert_eq!(seen.lock().unwrap().len(), threads, "threads {threads}");
+        }
     }
 }
