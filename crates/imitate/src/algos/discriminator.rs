@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
-use crate::nn::linalg::{matmul, matmul_start, matmul_tn, Start};
+use crate::nn::linalg::{matmul, matmul_start, matmul_tn, transpose, Start};
 use crate::nn::{Activation, Init, Mlp, MlpCache, MlpConfig, TensorStore};
 use crate::rng::Rng;
 
@@ -206,7 +206,6 @@ impl Discriminator {
             ..
         } = pass;
         w.resize(width * hn, 0.0);
-        wt.resize(hn * width, 0.0);
         bias.resize(hn, 0.0);
         let mut c0 = 0;
         for m in self.heads() {
@@ -214,14 +213,12 @@ impl Discriminator {
             let nh = m.output_dim();
             let (hw, hb) = m.params.split_at(width * nh);
             for (p, row) in hw.chunks_exact(nh).enumerate() {
-                for (j, &v) in row.iter().enumerate() {
-                    w[p * hn + c0 + j] = v;
-                    wt[(c0 + j) * width + p] = v;
-                }
+                w[p * hn + c0..p * hn + c0 + nh].copy_from_slice(row);
             }
             bias[c0..c0 + nh].copy_from_slice(hb);
             c0 += nh;
         }
+        transpose(w, width, hn, wt);
         let h = self.body.forward(x, b, body);
         out.resize(b * hn, 0.0);
         // [b, H] = bias + h[b, width] · W[width, H]

@@ -131,37 +131,30 @@ pub fn matmul_tn(dst: &mut [f32], a: &[f32], b: &[f32], k: usize, m: usize, n: u
 /// `b` is transposed into a per-thread scratch first (it is a weight matrix,
 /// small next to `a`), so the product runs in the `A·B` kernel.
 pub fn matmul_nt(dst: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, acc: bool) {
-    matmul_nt_then(dst, a, b, m, k, n, acc, Then::Store);
-}
-
-/// `dst[m,n] = then((dst +) a · bᵀ)`, shapes as [`matmul_nt`].
-#[allow(clippy::too_many_arguments)]
-pub fn matmul_nt_then(
-    dst: &mut [f32],
-    a: &[f32],
-    b: &[f32],
-    m: usize,
-    k: usize,
-    n: usize,
-    acc: bool,
-    then: Then,
-) {
     assert!(a.len() >= m * k && b.len() >= n * k && dst.len() >= m * n);
     thread_local! {
         static BT: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
     }
     BT.with(|bt| {
         let mut bt = bt.borrow_mut();
-        bt.clear();
-        bt.resize(k * n, 0.0);
-        // bt[p, j] = b[j, p]
-        for (j, row) in b[..n * k].chunks_exact(k.max(1)).enumerate().take(n) {
-            for (p, &v) in row.iter().enumerate() {
-                bt[p * n + j] = v;
-            }
-        }
-        matmul_then(dst, a, &bt, m, k, n, Start::adding(acc), then);
+        transpose(&b[..n * k], n, k, &mut bt);
+        matmul(dst, a, &bt, m, k, n, acc);
     });
+}
+
+/// `dst: [cols, rows]` = the transpose of `src: [rows, cols]` (resized to fit).
+pub fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
+    assert_eq!(
+        src.len(),
+        rows * cols,
+        "transpose: expected [{rows}, {cols}]"
+    );
+    dst.resize(rows * cols, 0.0);
+    for (r, row) in src.chunks_exact(cols.max(1)).enumerate().take(rows) {
+        for (c, &v) in row.iter().enumerate() {
+            dst[c * rows + r] = v;
+        }
+    }
 }
 
 thread_local! {
@@ -666,8 +659,13 @@ mod tests {
                 let then = Then::ActGrad(act, &y);
                 matmul_then(&mut fused, &a, &b, m, k, n, start, then);
                 assert_eq!(fused, grad, "{act:?} backward {m}x{k}x{n}");
+                // The input-gradient path of an MLP: the weight transposed
+                // once, then the fused product.
+                let mut bt = Vec::new();
+                super::transpose(&transpose(&b, k, n), n, k, &mut bt);
+                assert_eq!(bt, b, "transpose twice");
                 let mut nt = vec![f32::NAN; m * n];
-                matmul_nt_then(&mut nt, &a, &transpose(&b, k, n), m, k, n, false, then);
+                matmul_then(&mut nt, &a, &bt, m, k, n, Start::Zero, then);
                 let mut want = vec![0.0; m * n];
                 matmul(&mut want, &a, &b, m, k, n, false);
                 act.backward(&y, &mut want);

@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::activation::Activation;
-use super::linalg::{matmul_then, matmul_tn, Start, Then};
+use super::linalg::{matmul_then, matmul_tn, transpose, Start, Then};
 use crate::error::{check_len, Error, Result};
 use crate::rng::{normal, uniform, Rng};
 
@@ -354,14 +354,8 @@ impl Mlp {
         wt.resize_with(n, Vec::new);
         for (i, l) in self.layers.iter().enumerate() {
             if i > 0 || want_dx {
-                // wt[i][q, p] = W[p, q]
                 let w = &self.params[l.w..l.w + l.fan_in * l.fan_out];
-                resize(&mut wt[i], w.len());
-                for (p, row) in w.chunks_exact(l.fan_out).enumerate() {
-                    for (q, &v) in row.iter().enumerate() {
-                        wt[i][q * l.fan_in + p] = v;
-                    }
-                }
+                transpose(w, l.fan_in, l.fan_out, &mut wt[i]);
             }
         }
         let mut dx = dx;
