@@ -89,5 +89,37 @@ fn train(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, infer, train);
+/// One discriminator pass (forward, then backward from all three heads) in
+/// the shape of the 2D task's Ess-InfoGAIL update: input 12 (obs 10 + act 2),
+/// body [100, 100] tanh, heads D + Q^c (K = 4) + Q^ε (1). 1,500 rows is one
+/// thread's half of the 3,000-row main batch; throughput in FLOP/s
+/// (multiply-adds × 2) so it reads beside the per-product figures of
+/// docs/benchmarks.md.
+fn disc_pass(c: &mut Criterion) {
+    use imitate::algos::discriminator::{DiscPass, DiscShape, Discriminator};
+    let mut g = c.benchmark_group("disc_pass_2d");
+    let (inp, k, e) = (12, 4, 1);
+    let disc = Discriminator::new(inp, k, e, &DiscShape::default(), &mut seeded(0)).unwrap();
+    for b in [500usize, 1500, 3000] {
+        let x = input(b * inp);
+        let (dd, dq, de) = (input(b), input(b * k), input(b * e));
+        let mut pass = DiscPass::default();
+        let mut grads = disc.zero_grads();
+        // forward 2·(12·100 + 100·100 + 100·6) per row; backward twice that
+        // less the first layer's input gradient.
+        let fwd = 2 * (inp * 100 + 100 * 100 + 100 * (1 + k + e));
+        let flop = b * (3 * fwd - 2 * inp * 100);
+        g.throughput(criterion::Throughput::Elements(flop as u64));
+        g.bench_with_input(BenchmarkId::from_parameter(b), &b, |bn, &b| {
+            bn.iter(|| {
+                disc.forward(&x, b, &mut pass);
+                grads.zero();
+                disc.backward(&mut pass, Some(&dd), Some(&dq), Some(&de), &mut grads);
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, infer, train, disc_pass);
 criterion_main!(benches);

@@ -12,8 +12,8 @@
 
 use std::time::Instant;
 
-use super::disc_step::{draw_rows, gather_rows, DiscOpt, DiscStep};
-use super::discriminator::SplitPass;
+use super::disc_step::{draw_rows, gather_rows, DiscOpt, DiscStep, PenaltyPass};
+use super::discriminator::{Backward, SplitPass};
 use super::expert_data::{pairs, ExpertData};
 use super::learner::Learner;
 use super::method::RowHeads;
@@ -132,6 +132,7 @@ impl AdversarialTrainer {
         let mut probs = vec![0.0f32; b * k];
         let mut grads = disc.zero_grads();
         let (mut pass, mut aux) = (SplitPass::default(), SplitPass::default());
+        let mut gp = PenaltyPass::default();
         let (mut x, mut aux_x) = (Vec::new(), Vec::new());
         let (mut idx_pi, mut idx_u, mut idx_l) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..cfg.updates {
@@ -197,11 +198,16 @@ impl AdversarialTrainer {
                 stats: &mut stats,
                 aux: &mut aux,
                 aux_x: &mut aux_x,
+                gp: &mut gp,
             };
             method.disc_losses(&mut step);
-            let dqc = disc.qc.is_some().then_some(dqc.as_slice());
-            let dqe = disc.qe.is_some().then_some(dqe.as_slice());
-            pass.backward(disc, Some(&dd), dqc, dqe, &mut grads);
+            let main = Backward {
+                pass: &mut pass,
+                dd: Some(&dd),
+                dqc: disc.qc.is_some().then_some(dqc.as_slice()),
+                dqe: disc.qe.is_some().then_some(dqe.as_slice()),
+            };
+            DiscStep::add_pass_grads(disc, &mut gp, &mut grads, main);
             self.opt.step(disc, &cfg, &mut grads);
         }
         stats.average(cfg.updates);

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{non_negative, positive};
 use super::disc_step::{noisy_copy, DiscStep};
+use super::discriminator::Backward;
 use super::losses::info_nce;
 use crate::error::Result;
 
@@ -63,7 +64,12 @@ impl DiscStep<'_> {
             &mut self.dqc[b * k..2 * b * k],
             &mut g_copy,
         );
-        self.aux
-            .backward(self.disc, None, Some(&g_copy), None, self.grads);
+        let copies = Backward {
+            pass: self.aux,
+            dd: None,
+            dqc: Some(&g_copy),
+            dqe: None,
+        };
+        DiscStep::add_pass_grads(self.disc, self.gp, self.grads, copies);
     }
 }

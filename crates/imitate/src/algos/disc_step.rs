@@ -16,7 +16,7 @@
 use rand::Rng as _;
 
 use super::config::DiscConfig;
-use super::discriminator::{DiscGrads, Discriminator, SplitPass};
+use super::discriminator::{backward_all, Backward, DiscGrads, Discriminator, SplitPass};
 use super::expert_data::ExpertData;
 use super::losses::{rim_loss, RimWeights};
 use super::record::DiscStats;
@@ -76,9 +76,54 @@ pub struct DiscStep<'a> {
     pub aux: &'a mut SplitPass,
     /// Its input buffer.
     pub aux_x: &'a mut Vec<f32>,
+    /// The gradient penalty's pass, whose backward the loop runs with the
+    /// main batch's.
+    pub gp: &'a mut PenaltyPass,
+}
+
+/// The gradient penalty's forward on the perturbed expert rows and the loss
+/// gradient w.r.t. its `D` logits, kept for the loop's combined backward
+/// ([`super::discriminator::backward_all`]).
+#[derive(Default)]
+pub struct PenaltyPass {
+    /// The pass on the perturbed rows.
+    pub pass: SplitPass,
+    /// `[b]` gradient w.r.t. its `D` logits.
+    pub dd: Vec<f32>,
+    /// Set when this update's penalty is waiting for its backward.
+    pub pending: bool,
+}
+
+impl PenaltyPass {
+    /// The pass's share of a combined backward.
+    pub fn backward(&mut self) -> Backward<'_> {
+        Backward {
+            pass: &mut self.pass,
+            dd: Some(&self.dd),
+            dqc: None,
+            dqe: None,
+        }
+    }
 }
 
 impl DiscStep<'_> {
+    /// Adds the parameter gradients of a term's own pass to `grads`, after a
+    /// waiting gradient penalty's (in one section with it), so that the
+    /// terms' gradients are summed in the order the method states them.
+    pub fn add_pass_grads(
+        disc: &Discriminator,
+        gp: &mut PenaltyPass,
+        grads: &mut DiscGrads,
+        extra: Backward,
+    ) {
+        if std::mem::take(&mut gp.pending) {
+            let penalty = gp.backward();
+            backward_all(disc, &mut [penalty, extra], grads);
+        } else {
+            backward_all(disc, &mut [extra], grads);
+        }
+    }
+
     /// The GAN term: BCE of policy rows against 0 (weighted by
     /// `policy_share`, Triple-GAIL's ω) and of expert rows against 1.
     pub fn gan(&mut self, policy_share: f32) {
@@ -161,21 +206,26 @@ impl DiscStep<'_> {
         if c.gp_coef <= 0.0 {
             return;
         }
+        assert!(
+            !self.gp.pending,
+            "gradient_penalty: called twice in one update"
+        );
         noisy_copy(&self.x[b * w..2 * b * w], c.gp_sigma, self.rng, self.aux_x);
-        self.aux.forward(self.disc, self.aux_x, b, self.threads);
+        let gp = &mut *self.gp;
+        gp.pass.forward(self.disc, self.aux_x, b, self.threads);
         let s2 = c.gp_sigma * c.gp_sigma;
-        let mut dd2 = vec![0.0; b];
+        gp.dd.clear();
+        gp.dd.resize(b, 0.0);
         let mut pen = 0.0;
-        for (i, g2) in dd2.iter_mut().enumerate() {
-            let diff = self.aux.d[i] - self.pass.d[b + i];
+        for (i, g2) in gp.dd.iter_mut().enumerate() {
+            let diff = gp.pass.d[i] - self.pass.d[b + i];
             pen += diff * diff / s2;
             let g = c.gp_coef * 2.0 * diff / (s2 * b as f32);
             *g2 = g;
             self.dd[b + i] -= g;
         }
         self.stats.grad_penalty += pen / b as f32;
-        self.aux
-            .backward(self.disc, Some(&dd2), None, None, self.grads);
+        gp.pending = true;
     }
 }
 

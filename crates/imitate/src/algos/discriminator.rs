@@ -390,32 +390,83 @@ impl SplitPass {
         dqe: Option<&[f32]>,
         grads: &mut DiscGrads,
     ) {
-        let k = disc.qc.as_ref().map_or(0, |m| m.output_dim());
-        let e = disc.qe.as_ref().map_or(0, |m| m.output_dim());
-        if self.parts.len() == 1 {
-            disc.backward(&mut self.parts[0], dd, dqc, dqe, grads);
-            return;
+        backward_all(
+            disc,
+            &mut [Backward {
+                pass: self,
+                dd,
+                dqc,
+                dqe,
+            }],
+            grads,
+        );
+    }
+}
+
+/// One pass's share of [`backward_all`]: the pass and the loss gradients
+/// w.r.t. its gathered outputs (`None`: that head received no loss).
+pub struct Backward<'a> {
+    /// The pass, after its forward.
+    pub pass: &'a mut SplitPass,
+    /// `[n]` w.r.t. the `D` logits.
+    pub dd: Option<&'a [f32]>,
+    /// `[n, K]` w.r.t. the `Q^c` logits.
+    pub dqc: Option<&'a [f32]>,
+    /// `[n, eps_dim]` w.r.t. `Q^ε`.
+    pub dqe: Option<&'a [f32]>,
+}
+
+/// The backward of several passes (an update's main batch and the gradient
+/// penalty's perturbed rows) in one parallel section, their gradients added
+/// to `grads` pass by pass in the order given, each pass's parts in row
+/// order: the same sums, in the same order, as one [`SplitPass::backward`]
+/// after the other. Why one section: each section costs a hand-over and a
+/// wait for its slowest part; with the small pass's parts queued behind the
+/// large ones, the thread that finishes first takes them.
+pub fn backward_all(disc: &Discriminator, passes: &mut [Backward], grads: &mut DiscGrads) {
+    // A one-part pass adds straight into `grads`, which orders it after
+    // everything before it: those run one after the other.
+    if passes.iter().any(|b| b.pass.parts.len() <= 1) {
+        for b in passes.iter_mut() {
+            let p = &mut b.pass;
+            if p.parts.len() == 1 {
+                disc.backward(&mut p.parts[0], b.dd, b.dqc, b.dqe, grads);
+            } else if p.parts.len() > 1 {
+                backward_all(disc, std::slice::from_mut(b), grads);
+            }
         }
-        if self.grads.len() != self.parts.len() {
-            self.grads = vec![disc.zero_grads(); self.parts.len()];
+        return;
+    }
+    let k = disc.qc.as_ref().map_or(0, |m| m.output_dim());
+    let e = disc.qe.as_ref().map_or(0, |m| m.output_dim());
+    let threads = passes.iter().map(|b| b.pass.parts.len()).max().unwrap_or(1);
+    for b in passes.iter_mut() {
+        if b.pass.grads.len() != b.pass.parts.len() {
+            b.pass.grads = vec![disc.zero_grads(); b.pass.parts.len()];
         }
-        crate::par::scope(self.parts.len(), |sc| {
-            for ((p, r), g) in self
-                .parts
-                .iter_mut()
-                .zip(&self.ranges)
-                .zip(self.grads.iter_mut())
-            {
+    }
+    // Largest parts first: whichever thread is free takes the small ones.
+    let mut order: Vec<usize> = (0..passes.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(passes[i].pass.ranges.first().map_or(0, |r| r.len())));
+    let mut jobs: Vec<Option<&mut Backward>> = passes.iter_mut().map(Some).collect();
+    let mut ordered: Vec<&mut Backward> = order.iter().filter_map(|&i| jobs[i].take()).collect();
+    crate::par::scope(threads, |sc| {
+        for b in ordered.iter_mut() {
+            let (dd, dqc, dqe) = (b.dd, b.dqc, b.dqe);
+            let p = &mut *b.pass;
+            for ((part, r), g) in p.parts.iter_mut().zip(&p.ranges).zip(p.grads.iter_mut()) {
                 let dd = dd.map(|v| &v[r.clone()]);
                 let dqc = dqc.map(|v| &v[r.start * k..r.end * k]);
                 let dqe = dqe.map(|v| &v[r.start * e..r.end * e]);
                 sc.spawn(move || {
                     g.zero();
-                    disc.backward(p, dd, dqc, dqe, g);
+                    disc.backward(part, dd, dqc, dqe, g);
                 });
             }
-        });
-        for g in &self.grads {
+        }
+    });
+    for b in passes.iter() {
+        for g in &b.pass.grads {
             grads.add(g);
         }
     }
@@ -499,6 +550,49 @@ mod tests {
         sp.backward(&disc, Some(&dd), Some(&dq), Some(&de), &mut g2);
         for (a, b) in g1.body.iter().zip(&g2.body).chain(g1.qc.iter().zip(&g2.qc)) {
             assert!((a - b).abs() < 1e-5 * (1.0 + a.abs()), "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn combined_backward_equals_one_pass_after_the_other() {
+        let mut rng = seeded(9);
+        let disc = Discriminator::new(3, 4, 1, &DiscShape::default(), &mut rng).unwrap();
+        let data = |n: usize, rng: &mut Rng| -> Vec<f32> { (0..n).map(|_| normal(rng)).collect() };
+        // A large pass with every head's gradient and a small one with D's only.
+        let (n1, n2) = (40, 9);
+        let (x1, x2) = (data(n1 * 3, &mut rng), data(n2 * 3, &mut rng));
+        let (dd1, dq1, de1) = (data(n1, &mut rng), data(n1 * 4, &mut rng), data(n1, &mut rng));
+        let dd2 = data(n2, &mut rng);
+        for threads in [1, 2, 3] {
+            let (mut a1, mut a2) = (SplitPass::default(), SplitPass::default());
+            a1.forward(&disc, &x1, n1, threads);
+            a2.forward(&disc, &x2, n2, threads);
+            let (mut b1, mut b2) = (a1.clone(), a2.clone());
+            let mut want = disc.zero_grads();
+            a2.backward(&disc, Some(&dd2), None, None, &mut want);
+            a1.backward(&disc, Some(&dd1), Some(&dq1), Some(&de1), &mut want);
+            let mut got = disc.zero_grads();
+            let small = Backward {
+                pass: &mut b2,
+                dd: Some(&dd2),
+                dqc: None,
+                dqe: None,
+            };
+            let large = Backward {
+                pass: &mut b1,
+                dd: Some(&dd1),
+                dqc: Some(&dq1),
+                dqe: Some(&de1),
+            };
+            backward_all(&disc, &mut [small, large], &mut got);
+            for (w, g) in [
+                (&want.body, &got.body),
+                (&want.d, &got.d),
+                (&want.qc, &got.qc),
+                (&want.qe, &got.qe),
+            ] {
+                assert_eq!(w, g, "threads = {threads}: not bit-identical");
+            }
         }
     }
 }

@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{positive, weights, DiscConfig};
 use super::disc_step::{sample_rows, DiscStep};
-use super::discriminator::SplitPass;
+use super::discriminator::{Backward, SplitPass};
 use super::expert_data::with_label;
 use super::losses::selector_adversarial;
 use super::method::{Labels, Method, Parts, RealSide, RowHeads};
@@ -228,7 +228,13 @@ fn selector_phase(s: &mut DiscStep, sel: &mut Selector, cfg: &TripleGailConfig) 
         0.5 * cfg.disc.gan_coef * (1.0 - cfg.selector.omega),
         &mut dd,
     );
-    pass.backward(disc, Some(&dd), None, None, s.grads);
+    let fake = Backward {
+        pass: &mut pass,
+        dd: Some(&dd),
+        dqc: None,
+        dqe: None,
+    };
+    DiscStep::add_pass_grads(disc, s.gp, s.grads, fake);
     // The selector: D's logit of every pair under every label, [b, K].
     let every: Vec<usize> = (0..b * k).map(|j| j % k).collect();
     let u_rep: Vec<f32> = u

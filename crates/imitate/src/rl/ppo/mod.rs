@@ -271,13 +271,25 @@ impl Ppo {
             let mut n_mb = 0;
             for idx in order.chunks(mb) {
                 let m = idx.len();
-                gather(&ro.inputs, inp, idx, &mut x);
-                gather(&ro.u, a, idx, &mut u);
-                gather(&ro.logp, 1, idx, &mut lp_old);
-                gather(&adv, 1, idx, &mut ad);
-                gather(&ro.returns, 1, idx, &mut ret);
+                // One full batch in rollout order: the rollout's own arrays.
+                let (x, u, lp_old, ad, ret) = if c.minibatches == 1 {
+                    (
+                        &ro.inputs[..],
+                        &ro.u[..],
+                        &ro.logp[..],
+                        &adv[..],
+                        &ro.returns[..],
+                    )
+                } else {
+                    gather(&ro.inputs, inp, idx, &mut x);
+                    gather(&ro.u, a, idx, &mut u);
+                    gather(&ro.logp, 1, idx, &mut lp_old);
+                    gather(&adv, 1, idx, &mut ad);
+                    gather(&ro.returns, 1, idx, &mut ret);
+                    (&x[..], &u[..], &lp_old[..], &ad[..], &ret[..])
+                };
                 let (value, v_opt, v_cache) = (&mut self.value, &mut self.v_opt, &mut self.v_cache);
-                let (xr, retr, gv) = (&x, &ret, &mut g_v);
+                let (xr, retr, gv) = (x, ret, &mut g_v);
                 let mut vl = 0.0;
                 let vl_out = &mut vl;
                 let value_job = move || {
@@ -295,7 +307,6 @@ impl Ppo {
                 let (policy, pi_cache) = (&mut self.policy, &mut self.pi_cache);
                 let (pi_opt, std_opt) = (&mut self.pi_opt, &mut self.std_opt);
                 let (g_pi, g_std, hook) = (&mut g_pi, &mut g_std, &mut hook);
-                let (x, u, lp_old, ad) = (&x, &u, &lp_old, &ad);
                 let mut out = None;
                 let out_ref = &mut out;
                 let policy_job = move || {
