@@ -226,6 +226,16 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
     );
     let (ok, log) = imitate(d, &["report", "--fig6", "f"]);
     assert!(!ok && log.contains("--out"), "{log}");
+    // Every variant beside the others, without paper columns.
+    let (ok, v) = imitate(d, &["report", "--variants", "f"]);
+    assert!(ok, "{v}");
+    for l in ["l5", "l20"] {
+        let row = v
+            .lines()
+            .find(|x| x.starts_with(&format!("| {l} · ess-infogail | 1/1 |")))
+            .unwrap_or_else(|| panic!("no row of {l}: {v}"));
+        assert_eq!(row.matches('|').count(), 8, "{row}");
+    }
     // Table 2: a row per imbalance and method, beside the paper's figures.
     let spec = SPEC.replace(r#"methods = ["gail", "ess-infogail"]"#, r#"methods = ["infogail", "ess-infogail"]"#)
         .replace("seeds = [0, 1]", "seeds = [0]")

@@ -12,7 +12,7 @@ use crate::ui::Ui;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Run directories (each with summary.json).
-    #[arg(required_unless_present_any = ["table1", "table2", "table3", "fig5", "fig6"])]
+    #[arg(required_unless_present_any = ["table1", "table2", "table3", "fig5", "fig6", "variants"])]
     pub runs: Vec<PathBuf>,
     /// Write the paper's Table 1 from a sweep directory (`imitate sweep
     /// experiments/table1.toml`): per env, every method's NMI and ENT beside
@@ -33,6 +33,10 @@ pub struct Args {
     /// sweep directory into `--out` (PNG); prints its table.
     #[arg(long, value_name = "SWEEP_DIR", conflicts_with_all = ["runs", "table1", "fig5"], requires = "out")]
     pub fig6: Option<PathBuf>,
+    /// Every variant of a sweep beside the others, per env (no paper column),
+    /// e.g. experiments/paper-vs-code.toml.
+    #[arg(long, value_name = "SWEEP_DIR", conflicts_with_all = ["runs", "table1", "table2", "table3"])]
+    pub variants: Option<PathBuf>,
     /// The env of `--fig5` (default: the sweep's first).
     #[arg(long)]
     pub env: Option<String>,
@@ -79,9 +83,16 @@ fn emit(a: &Args, md: &str, ui: &Ui) -> Result<()> {
     Ok(())
 }
 
-/// `ours ± sd | paper | Δ` cells of one metric.
-fn beside(ours: &[f64], paper: Option<f64>) -> String {
+/// `ours ± sd | paper | Δ` cells of one metric; `ours ± sd` alone where
+/// there is no paper column (`paper: None`).
+fn beside(ours: &[f64], paper: Option<Option<f64>>) -> String {
     let (m, _) = moments(ours);
+    let Some(paper) = paper else {
+        return match ours.is_empty() {
+            true => "–".into(),
+            false => mean_std(ours),
+        };
+    };
     match (ours.is_empty(), paper) {
         (true, Some(p)) => format!("– | {p:.3} | –"),
         (true, None) => "– | – | –".into(),
@@ -92,11 +103,11 @@ fn beside(ours: &[f64], paper: Option<f64>) -> String {
 
 /// One row of a paper table: `| label | seeds | NMI… | ENT… | task reward |
 /// episode length per mode |` over the finished ones of `cells`, beside the
-/// paper's `(NMI, ENT)` where it has them.
+/// paper's `(NMI, ENT)` where it has them (`None`: no paper columns).
 fn paper_row(
     label: &str,
     cells: &[&Cell],
-    paper: (Option<f64>, Option<f64>),
+    paper: Option<(Option<f64>, Option<f64>)>,
     refs: Option<&imitate::metrics::References>,
 ) -> Result<String> {
     let mut evs = Vec::new();
@@ -130,8 +141,8 @@ fn paper_row(
         "| {label} | {}/{} | {} | {} | {reward} | {norm} | {lens} |\n",
         evs.len(),
         cells.len(),
-        beside(&col(&|e| e.nmi), paper.0),
-        beside(&col(&|e| e.ent), paper.1),
+        beside(&col(&|e| e.nmi), paper.map(|p| p.0)),
+        beside(&col(&|e| e.ent), paper.map(|p| p.1)),
     ))
 }
 
@@ -195,7 +206,88 @@ fn table23(a: &Args, dir: &std::path::Path, which: usize, ui: &Ui) -> Result<()>
             };
             let known = matches!(m.as_str(), "infogail" | "ess-infogail");
             let pp = pp.filter(|_| known).unwrap_or((None, None));
-            md.push_str(&paper_row(&format!("{k} · {m}"), &of, pp, None)?);
+            md.push_str(&paper_row(&format!("{k} · {m}"), &of, Some(pp), None)?);
+        }
+    }
+    emit(a, &md, ui)
+}
+
+/// The heading of one env's table: budget, demonstrations, metric protocol,
+/// and the ends of the normalised task reward, rolled out now (10 episodes
+/// per mode) from the first finished cell's config.
+fn env_head(
+    env: &str,
+    done: &[&&Cell],
+    ui: &Ui,
+) -> Result<(String, Option<imitate::metrics::References>)> {
+    let mut head = format!("\n## {env}\n\n");
+    let mut refs = None;
+    if let Some(c) = done.first() {
+        let run = imitate::experiment::RunDir::open(&c.dir)?;
+        let cfg = imitate::algos::TrainConfig::from_run(&run)?;
+        let d = &c.demo_params;
+        head.push_str(&format!(
+            "{} env steps per run; demonstrations: imbalance {}, labeled fraction {}; \
+             metric protocol `{}` over {} repeats of {} steps per code.\n\n",
+            cfg.total_env_steps,
+            d.imbalance.map_or("default".into(), |v| v.to_string()),
+            d.label_fraction.map_or("default".into(), |v| v.to_string()),
+            serde_json::to_value(cfg.eval.protocol)?
+                .as_str()
+                .unwrap_or("?"),
+            cfg.eval.repeats,
+            cfg.eval.steps_per_code
+        ));
+        let mut e = imitate::env::factory(&cfg.env, &cfg.env_params)?()?;
+        match imitate::metrics::References::measure(e.as_mut(), d.experts.as_deref(), 10, 7) {
+            Ok(r) => {
+                head.push_str(&format!(
+                    "Normalised task reward: 0 is a uniform random policy (task reward {:.2}), 1 the experts of the demonstrations ({:.2}).\n\n",
+                    r.random.iter().sum::<f64>() / r.random.len() as f64,
+                    r.expert.iter().sum::<f64>() / r.expert.len() as f64
+                ));
+                refs = Some(r);
+            }
+            Err(e) => ui.info(format!("{env}: no normalised task reward ({e})")),
+        }
+    }
+    Ok((head, refs))
+}
+
+/// Every variant of a sweep beside the others (no paper column): per env, a
+/// row per variant and method, for comparisons the paper does not make
+/// (experiments/paper-vs-code.toml).
+fn variants(a: &Args, dir: &std::path::Path, ui: &Ui) -> Result<()> {
+    let spec = imitate::sweep::SweepSpec::load(&dir.join("spec.toml"))
+        .with_context(|| format!("{} is not a sweep directory", dir.display()))?;
+    let cells = spec.cells(dir);
+    let mut md = format!(
+        "# Variants of the sweep `{}`\n\n\
+         Generated by `imitate report --variants {}` ({} cells of which {} finished). \
+         Final evaluation of each finished seed, mean ± sample std over seeds. \
+         Episode length and task reward are per mode, seed means.\n",
+        spec.name,
+        dir.display(),
+        cells.len(),
+        cells.iter().filter(|c| c.is_done()).count()
+    );
+    let mut names: Vec<&str> = spec.variant.iter().map(|v| v.name.as_str()).collect();
+    if names.is_empty() {
+        names.push("base");
+    }
+    for env in &spec.envs {
+        let of_env: Vec<_> = cells.iter().filter(|c| &c.env == env).collect();
+        let done: Vec<_> = of_env.iter().filter(|c| c.is_done()).collect();
+        let (head, refs) = env_head(env, &done, ui)?;
+        md.push_str(&head);
+        md.push_str("| variant · method | seeds | NMI | ENT | task reward | normalised | episode length per mode |\n|---|---|---|---|---|---|---|\n");
+        for v in &names {
+            for m in &spec.methods {
+                let of: Vec<&Cell> = (of_env.iter().copied())
+                    .filter(|c| &c.algo == m && c.variant == *v)
+                    .collect();
+                md.push_str(&paper_row(&format!("{v} · {m}"), &of, None, refs.as_ref())?);
+            }
         }
     }
     emit(a, &md, ui)
@@ -232,44 +324,13 @@ fn table1(a: &Args, dir: &std::path::Path, ui: &Ui) -> Result<()> {
     for env in &spec.envs {
         let of_env: Vec<_> = cells.iter().filter(|c| &c.env == env).collect();
         let done: Vec<_> = of_env.iter().filter(|c| c.is_done()).collect();
-        let mut head = format!("\n## {env}\n\n");
-        let mut refs = None;
-        if let Some(c) = done.first() {
-            let run = imitate::experiment::RunDir::open(&c.dir)?;
-            let cfg = imitate::algos::TrainConfig::from_run(&run)?;
-            let d = &c.demo_params;
-            head.push_str(&format!(
-                "{} env steps per run; demonstrations: imbalance {}, labeled fraction {}; \
-                 metric protocol `{}` over {} repeats of {} steps per code.\n\n",
-                cfg.total_env_steps,
-                d.imbalance.map_or("default".into(), |v| v.to_string()),
-                d.label_fraction.map_or("default".into(), |v| v.to_string()),
-                serde_json::to_value(cfg.eval.protocol)?
-                    .as_str()
-                    .unwrap_or("?"),
-                cfg.eval.repeats,
-                cfg.eval.steps_per_code
-            ));
-            // The normalised task reward's ends, rolled out now (10 episodes per mode).
-            let mut e = imitate::env::factory(&cfg.env, &cfg.env_params)?()?;
-            match imitate::metrics::References::measure(e.as_mut(), d.experts.as_deref(), 10, 7) {
-                Ok(r) => {
-                    head.push_str(&format!(
-                        "Normalised task reward: 0 is a uniform random policy (task reward {:.2}), 1 the experts of the demonstrations ({:.2}).\n\n",
-                        r.random.iter().sum::<f64>() / r.random.len() as f64,
-                        r.expert.iter().sum::<f64>() / r.expert.len() as f64
-                    ));
-                    refs = Some(r);
-                }
-                Err(e) => ui.info(format!("{env}: no normalised task reward ({e})")),
-            }
-        }
+        let (head, refs) = env_head(env, &done, ui)?;
         md.push_str(&head);
         md.push_str("| method | seeds | NMI | paper | Δ | ENT | paper | Δ | task reward | normalised | episode length per mode |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
         for m in order.iter().filter(|m| spec.methods.contains(m)) {
             let of: Vec<&Cell> = of_env.iter().copied().filter(|c| &c.algo == m).collect();
             let pp = paper::table1(m, env).unzip();
-            md.push_str(&paper_row(m, &of, pp, refs.as_ref())?);
+            md.push_str(&paper_row(m, &of, Some(pp), refs.as_ref())?);
         }
     }
     emit(a, &md, ui)
@@ -281,6 +342,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     }
     if let Some(dir) = &a.table1 {
         return table1(&a, dir, ui);
+    }
+    if let Some(dir) = &a.variants {
+        return variants(&a, dir, ui);
     }
     if let Some(dir) = &a.table2 {
         return table23(&a, dir, 2, ui);

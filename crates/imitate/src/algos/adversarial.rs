@@ -12,8 +12,9 @@
 
 use std::time::Instant;
 
+use super::config::BodyOptimizers;
 use super::disc_step::{draw_rows, gather_rows, DiscOpt, DiscStep, PenaltyPass};
-use super::discriminator::{Backward, SplitPass};
+use super::discriminator::{backward_all, Backward, SplitPass};
 use super::expert_data::{pairs, ExpertData};
 use super::learner::Learner;
 use super::method::RowHeads;
@@ -131,6 +132,7 @@ impl AdversarialTrainer {
         let mut pbar = vec![0.0f32; if disc.qc.is_some() { k } else { 0 }];
         let mut probs = vec![0.0f32; b * k];
         let mut grads = disc.zero_grads();
+        let mut grads_q = disc.zero_grads();
         let (mut pass, mut aux) = (SplitPass::default(), SplitPass::default());
         let mut gp = PenaltyPass::default();
         let (mut x, mut aux_x) = (Vec::new(), Vec::new());
@@ -201,14 +203,33 @@ impl AdversarialTrainer {
                 gp: &mut gp,
             };
             method.disc_losses(&mut step);
+            let per_head = cfg.body_optimizers == BodyOptimizers::PerHead && disc.qc.is_some();
             let main = Backward {
                 pass: &mut pass,
                 dd: Some(&dd),
-                dqc: disc.qc.is_some().then_some(dqc.as_slice()),
+                dqc: (disc.qc.is_some() && !per_head).then_some(dqc.as_slice()),
                 dqe: disc.qe.is_some().then_some(dqe.as_slice()),
             };
             DiscStep::add_pass_grads(disc, &mut gp, &mut grads, main);
-            self.opt.step(disc, &cfg, &mut grads);
+            if per_head {
+                // Q^c's terms through the body once more, for the body's second Adam.
+                grads_q.zero();
+                let q_terms = Backward {
+                    pass: &mut pass,
+                    dd: None,
+                    dqc: Some(&dqc),
+                    dqe: None,
+                };
+                backward_all(disc, &mut [q_terms], &mut grads_q);
+                grads
+                    .qc
+                    .iter_mut()
+                    .zip(&grads_q.qc)
+                    .for_each(|(a, b)| *a += b);
+                self.opt.step(disc, &cfg, &mut grads, Some(&grads_q.body));
+            } else {
+                self.opt.step(disc, &cfg, &mut grads, None);
+            }
         }
         stats.average(cfg.updates);
         DiscPhase { stats, pbar }

@@ -43,6 +43,25 @@ pub struct DiscConfig {
     pub logit_reg: f32,
     /// Weight of `‖W‖²` over all weight matrices of the discriminator.
     pub weight_reg: f32,
+    /// Which Adam steps the shared body (see [`BodyOptimizers`]).
+    pub body_optimizers: BodyOptimizers,
+}
+
+/// How the shared body is optimised. The paper does not say; the authors'
+/// code puts the body in two optimisers. Why both: issue 13 asks for the
+/// better of the two as the default, measured (docs/paper-vs-code.md).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BodyOptimizers {
+    /// One Adam (learning rate `lr`) on the summed gradient of every head's loss.
+    #[default]
+    Shared,
+    /// As the authors' code: one Adam (`lr`) steps the body with the
+    /// gradient of every term but `Q^c`'s, a second one (`qc_lr`,
+    /// `qc_weight_decay`) with the gradient of `Q^c`'s terms on the main
+    /// batch. Both gradients come from the same forward (the code runs the
+    /// `Q^c` step first and then a new forward for `D`'s).
+    PerHead,
 }
 
 impl Default for DiscConfig {
@@ -59,6 +78,7 @@ impl Default for DiscConfig {
             gp_sigma: 0.01,
             logit_reg: 0.25,
             weight_reg: 5e-4,
+            body_optimizers: BodyOptimizers::Shared,
         }
     }
 }

@@ -15,7 +15,7 @@
 
 use rand::Rng as _;
 
-use super::config::DiscConfig;
+use super::config::{BodyOptimizers, DiscConfig};
 use super::discriminator::{backward_all, Backward, DiscGrads, Discriminator, SplitPass};
 use super::expert_data::ExpertData;
 use super::losses::{rim_loss, RimWeights};
@@ -286,6 +286,8 @@ pub fn noisy_copy(src: &[f32], sigma: f32, rng: &mut Rng, out: &mut Vec<f32>) {
 /// weight decay 1e-3). The body takes the summed gradient of all heads' losses.
 pub struct DiscOpt {
     body: Adam,
+    /// The body's second Adam with [`BodyOptimizers::PerHead`].
+    body_q: Option<Adam>,
     d: Adam,
     qc: Option<Adam>,
     qe: Option<Adam>,
@@ -302,6 +304,8 @@ impl DiscOpt {
         };
         DiscOpt {
             body: Adam::new(a, disc.body.num_params()),
+            body_q: (c.body_optimizers == BodyOptimizers::PerHead)
+                .then(|| Adam::new(q, disc.body.num_params())),
             d: Adam::new(a, disc.d.num_params()),
             qc: disc.qc.as_ref().map(|m| Adam::new(q, m.num_params())),
             qe: disc.qe.as_ref().map(|m| Adam::new(a, m.num_params())),
@@ -311,6 +315,9 @@ impl DiscOpt {
     /// Adds every part's optimiser state under `opt.disc.*`.
     pub fn save_into(&self, store: &mut crate::nn::TensorStore) {
         self.body.save_into(store, "opt.disc.body");
+        if let Some(o) = &self.body_q {
+            o.save_into(store, "opt.disc.body_q");
+        }
         self.d.save_into(store, "opt.disc.d");
         if let Some(o) = &self.qc {
             o.save_into(store, "opt.disc.qc");
@@ -323,6 +330,9 @@ impl DiscOpt {
     /// Restores what [`DiscOpt::save_into`] wrote.
     pub fn load_from(&mut self, store: &crate::nn::TensorStore) -> crate::Result<()> {
         self.body.load_from(store, "opt.disc.body")?;
+        if let Some(o) = &mut self.body_q {
+            o.load_from(store, "opt.disc.body_q")?;
+        }
         self.d.load_from(store, "opt.disc.d")?;
         if let Some(o) = &mut self.qc {
             o.load_from(store, "opt.disc.qc")?;
@@ -333,8 +343,16 @@ impl DiscOpt {
         Ok(())
     }
 
-    /// The weight penalties of `c`, then one step of every part.
-    pub fn step(&mut self, disc: &mut Discriminator, c: &DiscConfig, g: &mut DiscGrads) {
+    /// The weight penalties of `c`, then one step of every part; `g_q`, the
+    /// body's gradient from `Q^c`'s terms, for [`BodyOptimizers::PerHead`]
+    /// (`g` then holds the body's gradient from every other term).
+    pub fn step(
+        &mut self,
+        disc: &mut Discriminator,
+        c: &DiscConfig,
+        g: &mut DiscGrads,
+        g_q: Option<&[f32]>,
+    ) {
         l2_weights(&disc.body, c.weight_reg, &mut g.body);
         l2_weights(&disc.d, c.weight_reg + c.logit_reg, &mut g.d);
         if let Some(q) = &disc.qc {
@@ -344,6 +362,11 @@ impl DiscOpt {
             l2_weights(q, c.weight_reg, &mut g.qe);
         }
         self.body.step(&mut disc.body.params, &g.body);
+        match (&mut self.body_q, g_q) {
+            (Some(o), Some(gq)) => o.step(&mut disc.body.params, gq),
+            (None, None) => {}
+            _ => panic!("DiscOpt::step: a Q^c body gradient exactly with PerHead"),
+        }
         self.d.step(&mut disc.d.params, &g.d);
         if let (Some(o), Some(m)) = (&mut self.qc, &mut disc.qc) {
             o.step(&mut m.params, &g.qc);
@@ -365,5 +388,52 @@ fn l2_weights(m: &Mlp, coef: f32, g: &mut [f32]) {
             .iter_mut()
             .zip(&m.params[r])
             .for_each(|(g, w)| *g += 2.0 * coef * w);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algos::discriminator::DiscShape;
+    use crate::rng::seeded;
+
+    /// The body moves by each Adam's first step (≈ its learning rate per
+    /// parameter): `lr` for the gradient of D's terms; with `PerHead` also
+    /// `qc_lr` for the gradient of Q^c's terms, in the second Adam.
+    #[test]
+    fn per_head_steps_the_body_in_a_second_adam() {
+        let disc0 = Discriminator::new(3, 4, 1, &DiscShape::default(), &mut seeded(1)).unwrap();
+        let moved = |opts: BodyOptimizers, g_d: f32, g_q: f32| -> f32 {
+            let c = DiscConfig {
+                body_optimizers: opts,
+                weight_reg: 0.0,
+                qc_weight_decay: 0.0,
+                ..Default::default()
+            };
+            let mut disc = disc0.clone();
+            let mut opt = DiscOpt::new(&disc, &c);
+            let mut g = disc.zero_grads();
+            g.body.fill(g_d);
+            let gq = vec![g_q; g.body.len()];
+            let per_head = opts == BodyOptimizers::PerHead;
+            opt.step(&mut disc, &c, &mut g, per_head.then_some(&gq[..]));
+            let n = disc.body.params.len() as f32;
+            disc.body
+                .params
+                .iter()
+                .zip(&disc0.body.params)
+                .map(|(a, b)| (a - b).abs())
+                .sum::<f32>()
+                / n
+        };
+        let c = DiscConfig::default();
+        let close = |a: f32, b: f32| (a - b).abs() < 1e-3 * b;
+        assert!(close(moved(BodyOptimizers::Shared, 1.0, 0.0), c.lr));
+        assert!(close(moved(BodyOptimizers::PerHead, 1.0, 0.0), c.lr));
+        assert!(close(moved(BodyOptimizers::PerHead, 0.0, 1.0), c.qc_lr));
+        assert!(close(
+            moved(BodyOptimizers::PerHead, 1.0, 1.0),
+            c.lr + c.qc_lr
+        ));
     }
 }

@@ -561,7 +561,11 @@ mod tests {
         // A large pass with every head's gradient and a small one with D's only.
         let (n1, n2) = (40, 9);
         let (x1, x2) = (data(n1 * 3, &mut rng), data(n2 * 3, &mut rng));
-        let (dd1, dq1, de1) = (data(n1, &mut rng), data(n1 * 4, &mut rng), data(n1, &mut rng));
+        let (dd1, dq1, de1) = (
+            data(n1, &mut rng),
+            data(n1 * 4, &mut rng),
+            data(n1, &mut rng),
+        );
         let dd2 = data(n2, &mut rng);
         for threads in [1, 2, 3] {
             let (mut a1, mut a2) = (SplitPass::default(), SplitPass::default());
