@@ -150,9 +150,17 @@ pub fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
         "transpose: expected [{rows}, {cols}]"
     );
     dst.resize(rows * cols, 0.0);
-    for (r, row) in src.chunks_exact(cols.max(1)).enumerate().take(rows) {
-        for (c, &v) in row.iter().enumerate() {
-            dst[c * rows + r] = v;
+    // In 16×16 blocks: a row-by-row transpose of a 256-wide weight writes
+    // each element to another cache line, and spent 5% of a SAC step there.
+    const B: usize = 16;
+    for r0 in (0..rows).step_by(B) {
+        for c0 in (0..cols).step_by(B) {
+            for r in r0..(r0 + B).min(rows) {
+                let row = &src[r * cols..(r + 1) * cols];
+                for c in c0..(c0 + B).min(cols) {
+                    dst[c * rows + r] = row[c];
+                }
+            }
         }
     }
 }
@@ -671,6 +679,24 @@ mod tests {
                 act.backward(&y, &mut want);
                 assert_eq!(nt, want, "{act:?} nt backward {m}x{k}x{n}");
             }
+        }
+    }
+
+    #[test]
+    fn blocked_transpose_moves_every_element() {
+        for (r, c) in [
+            (0, 5),
+            (1, 1),
+            (3, 37),
+            (16, 16),
+            (17, 16),
+            (40, 33),
+            (256, 23),
+        ] {
+            let a: Vec<f32> = (0..r * c).map(|i| i as f32).collect();
+            let mut t = vec![f32::NAN; 3];
+            super::transpose(&a, r, c, &mut t);
+            assert_eq!(t, transpose(&a, r, c), "{r}×{c}");
         }
     }
 

@@ -54,6 +54,10 @@ pub struct SacConfig {
     pub init_alpha: f32,
     /// Write a resume point every this many env steps (0: never).
     pub resume_every: usize,
+    /// Threads of a gradient step: with 2 or more the twin critics (their
+    /// targets, their steps, their passes for the actor) run side by side.
+    /// Results do not depend on it.
+    pub threads: usize,
 }
 
 impl Default for SacConfig {
@@ -71,6 +75,7 @@ impl Default for SacConfig {
             target_entropy: None,
             init_alpha: 1.0,
             resume_every: 50_000,
+            threads: 2,
         }
     }
 }
@@ -81,6 +86,7 @@ impl SacConfig {
         crate::error::widths("sac.hidden", &self.hidden)?;
         crate::error::positive("sac.lr", self.lr as f64)?;
         crate::error::at_least("sac.batch", self.batch, 1)?;
+        crate::error::at_least("sac.threads", self.threads, 1)?;
         crate::error::within("sac.gamma", self.gamma as f64, 0.0, 1.0)?;
         crate::error::within("sac.tau", self.tau as f64, 0.0, 1.0)?;
         crate::error::at_least("sac.buffer", self.buffer, self.batch)?;
@@ -194,6 +200,40 @@ struct Sample {
     logp: Vec<f32>,
 }
 
+impl Sample {
+    /// Standard normal noise for `n` action values, unless `eps` holds them.
+    fn draw_eps(&mut self, n: usize, rng: &mut Rng) {
+        if self.eps.len() != n {
+            self.eps = (0..n).map(|_| normal(rng)).collect();
+        }
+    }
+
+    /// Two samples to fill, with the noise split at action value `at`.
+    fn split(&self, at: usize) -> (Sample, Sample) {
+        let (e0, e1) = self.eps.split_at(at);
+        let with = |e: &[f32]| Sample {
+            eps: e.to_vec(),
+            ..Default::default()
+        };
+        (with(e0), with(e1))
+    }
+
+    /// The rows of `a`, then those of `b`.
+    fn join(mut a: Sample, b: Sample) -> Sample {
+        a.eps.extend(b.eps);
+        a.log_std.extend(b.log_std);
+        a.clamped.extend(b.clamped);
+        a.a.extend(b.a);
+        a.logp.extend(b.logp);
+        a
+    }
+}
+
+/// Rows of the first half of a batch of `b` split for two threads.
+fn half(b: usize) -> usize {
+    b - b / 2
+}
+
 /// What one gradient step measured.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SacStats {
@@ -230,7 +270,10 @@ pub struct Sac {
     pub log_alpha: f32,
     opt: [Adam; 5],
     alpha_opt: Adam,
-    caches: [MlpCache; 5],
+    /// Trunk, μ, log σ (the first half of the actor's own pass), Q1, Q2,
+    /// Q1 target, Q2 target, trunk, μ, log σ for the actor's pass on the
+    /// next states, trunk, μ, log σ of the second half.
+    caches: [MlpCache; 13],
 }
 
 impl Sac {
@@ -280,14 +323,58 @@ impl Sac {
     /// Runs the actor on `obs: [b, obs]` and samples (ε drawn from `rng`, or
     /// given in `eps` when not empty); caches stay for [`Sac::actor_step`].
     fn sample(&mut self, obs: &[f32], b: usize, rng: &mut Rng, s: &mut Sample) {
-        let a = self.act_dim;
-        let [ct, cm, cs, ..] = &mut self.caches;
-        let h = self.trunk.forward(obs, b, ct);
-        let mu = self.mu.forward(h, b, cm).to_vec();
-        let ls = self.log_std.forward(h, b, cs);
-        if s.eps.len() != b * a {
-            s.eps = (0..b * a).map(|_| normal(rng)).collect();
-        }
+        s.draw_eps(b * self.act_dim, rng);
+        self.sample_halves(obs, b, s, None);
+    }
+
+    /// The actor's own pass on `obs: [b, obs]` in two row halves side by
+    /// side (caches 0-2 and 10-12, kept for [`Sac::actor_grads`], whose
+    /// backward runs the halves side by side too), and with `next`, a whole
+    /// pass on other states beside them (caches 7-9). The noise is already
+    /// in the samples. Why halves: the actor's backward is the one part of a
+    /// step without a twin; split by rows, the second thread takes half. Its
+    /// gradient is the halves' sum whatever the thread count.
+    fn sample_halves(
+        &mut self,
+        obs: &[f32],
+        b: usize,
+        s: &mut Sample,
+        next: Option<(&[f32], &mut Sample)>,
+    ) {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        let n0 = half(b);
+        let (mut s0, mut s1) = s.split(n0 * a);
+        let [c0t, c0m, c0s, _, _, _, _, nt, nm, ns, c1t, c1m, c1s] = &mut self.caches;
+        let nets = [&self.trunk, &self.mu, &self.log_std];
+        let (o0, o1) = obs.split_at(n0 * d);
+        let (r0, r1) = (&mut s0, &mut s1);
+        crate::par::scope(self.config.threads, |sc| {
+            if let Some((next_obs, sn)) = next {
+                sc.spawn(move || Self::actor_sample(nets, [nt, nm, ns], next_obs, b, sn));
+            }
+            sc.spawn(move || Self::actor_sample(nets, [c0t, c0m, c0s], o0, n0, r0));
+            if b > n0 {
+                sc.spawn(move || Self::actor_sample(nets, [c1t, c1m, c1s], o1, b - n0, r1));
+            }
+        });
+        *s = Sample::join(s0, s1);
+    }
+
+    /// The actor's forward on `obs: [b, obs]` through `caches` (trunk, μ,
+    /// log σ) and the sample for the noise already in `s.eps`.
+    fn actor_sample(
+        nets: [&Mlp; 3],
+        caches: [&mut MlpCache; 3],
+        obs: &[f32],
+        b: usize,
+        s: &mut Sample,
+    ) {
+        let [trunk, mu_net, ls_net] = nets;
+        let a = mu_net.output_dim();
+        let [ct, cm, cs] = caches;
+        let h = trunk.forward(obs, b, ct);
+        let mu = mu_net.forward(h, b, cm).to_vec();
+        let ls = ls_net.forward(h, b, cs);
         s.log_std.clear();
         s.clamped.clear();
         s.a.clear();
@@ -349,12 +436,25 @@ impl Sac {
         let b = batch.rew.len();
         let alpha = self.log_alpha.exp();
         // Targets: y = r + γ (1 − terminal) (min Q'(s', a') − α log π(a'|s')), a' ~ π(s').
-        let mut s = Sample::default();
-        self.sample(&batch.next_obs, b, rng, &mut s);
+        // The actor's samples on s' (for the targets) and on s (for its own
+        // step: the critics' step does not change it) side by side, their
+        // noise drawn first in that order.
+        let (mut s, mut s_now) = (Sample::default(), Sample::default());
+        s.draw_eps(b * self.act_dim, rng);
+        s_now.draw_eps(b * self.act_dim, rng);
+        self.sample_halves(&batch.obs, b, &mut s_now, Some((&batch.next_obs, &mut s)));
         let x_next = self.pairs(&batch.next_obs, &s.a, b);
-        let mut c = MlpCache::default();
-        let t1 = self.q1_target.forward(&x_next, b, &mut c).to_vec();
-        let t2 = self.q2_target.forward(&x_next, b, &mut c);
+        let x = self.pairs(&batch.obs, &batch.act, b);
+        let threads = self.config.threads;
+        let [_, _, _, c1, c2, ct1, ct2, ..] = &mut self.caches;
+        let (q1t, q2t) = (&self.q1_target, &self.q2_target);
+        let (mut t1, mut t2) = (Vec::new(), Vec::new());
+        let (t2_out, xn) = (&mut t2, &x_next);
+        crate::par::join(
+            threads,
+            move || *t2_out = q2t.forward(xn, b, ct2).to_vec(),
+            || t1 = q1t.forward(&x_next, b, ct1).to_vec(),
+        );
         let y: Vec<f32> = (0..b)
             .map(|i| {
                 let soft = t1[i].min(t2[i]) - alpha * s.logp[i];
@@ -362,31 +462,20 @@ impl Sac {
             })
             .collect();
         // Critics: mean (Q_k(s, a) − y)².
-        let x = self.pairs(&batch.obs, &batch.act, b);
-        let mut critic_loss = 0.0;
         let [_, _, _, o1, o2] = &mut self.opt;
-        let [_, _, _, c1, c2] = &mut self.caches;
-        for (k, (net, opt, cache)) in [(&mut self.q1, o1, c1), (&mut self.q2, o2, c2)]
-            .into_iter()
-            .enumerate()
-        {
-            let q = net.forward(&x, b, cache);
-            let dy: Vec<f32> = q
-                .iter()
-                .zip(&y)
-                .map(|(q, y)| 2.0 * (q - y) / b as f32)
-                .collect();
-            if k == 0 {
-                critic_loss =
-                    q.iter().zip(&y).map(|(q, y)| (q - y).powi(2)).sum::<f32>() / b as f32;
-            }
-            let mut g = net.zero_grads();
-            net.backward(cache, &dy, &mut g, None);
-            opt.step(&mut net.params, &g);
-        }
+        let (q1, q2) = (&mut self.q1, &mut self.q2);
+        let (xr, yr) = (&x, &y);
+        let mut critic_loss = 0.0;
+        let loss_out = &mut critic_loss;
+        crate::par::join(
+            threads,
+            move || {
+                critic_step(q2, o2, c2, xr, yr);
+            },
+            || *loss_out = critic_step(q1, o1, c1, &x, &y),
+        );
         // Actor and temperature.
-        let mut s = Sample::default();
-        self.sample(&batch.obs, b, rng, &mut s);
+        let mut s = s_now;
         let actor_loss = self.actor_step(&batch.obs, b, &mut s, alpha);
         let mean_logp = s.logp.iter().sum::<f32>() / b as f32;
         let g_alpha = -(mean_logp + self.target_entropy());
@@ -395,12 +484,14 @@ impl Sac {
         self.log_alpha = la[0];
         // Polyak averaging of the targets.
         let tau = self.config.tau;
-        for (t, p) in self.q1_target.params.iter_mut().zip(&self.q1.params) {
-            *t += tau * (p - *t);
-        }
-        for (t, p) in self.q2_target.params.iter_mut().zip(&self.q2.params) {
-            *t += tau * (p - *t);
-        }
+        let polyak = |t: &mut Mlp, p: &Mlp| {
+            for (t, p) in t.params.iter_mut().zip(&p.params) {
+                *t += tau * (p - *t);
+            }
+        };
+        let (t1, t2) = (&mut self.q1_target, &mut self.q2_target);
+        let (q1, q2) = (&self.q1, &self.q2);
+        crate::par::join(threads, || polyak(t2, q2), || polyak(t1, q1));
         SacStats {
             critic_loss,
             actor_loss,
@@ -440,10 +531,16 @@ impl Sac {
     ) -> (f32, Option<[Vec<f32>; 3]>) {
         let (d, a) = (self.obs_dim, self.act_dim);
         let x = self.pairs(obs, &s.a, b);
-        let mut c1 = MlpCache::default();
-        let mut c2 = MlpCache::default();
-        let q1 = self.q1.forward(&x, b, &mut c1).to_vec();
-        let q2 = self.q2.forward(&x, b, &mut c2).to_vec();
+        let threads = self.config.threads;
+        let [_, _, _, c1, c2, ..] = &mut self.caches;
+        let (n1, n2) = (&self.q1, &self.q2);
+        let (mut q1, mut q2) = (Vec::new(), Vec::new());
+        let (q2_out, xr) = (&mut q2, &x);
+        crate::par::join(
+            threads,
+            || *q2_out = n2.forward(xr, b, c2).to_vec(),
+            || q1 = n1.forward(&x, b, c1).to_vec(),
+        );
         let loss = (0..b)
             .map(|i| alpha * s.logp[i] - q1[i].min(q2[i]))
             .sum::<f32>()
@@ -462,8 +559,12 @@ impl Sac {
         }
         let mut dx = vec![0.0; b * (d + a)];
         let mut dx2 = vec![0.0; b * (d + a)];
-        self.q1.backward_input(&mut c1, &dq1, &mut dx);
-        self.q2.backward_input(&mut c2, &dq2, &mut dx2);
+        let (dx2_out, dq2r) = (&mut dx2, &dq2);
+        crate::par::join(
+            threads,
+            move || n2.backward_input(c2, dq2r, dx2_out),
+            || n1.backward_input(c1, &dq1, &mut dx),
+        );
         let inv_b = 1.0 / b as f32;
         let mut dmu = vec![0.0; b * a];
         let mut dls = vec![0.0; b * a];
@@ -482,17 +583,32 @@ impl Sac {
                 };
             }
         }
-        let h_dim = self.mu.input_dim();
-        let (mut dh, mut dh2) = (vec![0.0; b * h_dim], vec![0.0; b * h_dim]);
-        let [ct, cm, cs, ..] = &mut self.caches;
-        let mut g_mu = self.mu.zero_grads();
-        self.mu.backward(cm, &dmu, &mut g_mu, Some(&mut dh));
-        let mut g_ls = self.log_std.zero_grads();
-        self.log_std.backward(cs, &dls, &mut g_ls, Some(&mut dh2));
-        dh.iter_mut().zip(&dh2).for_each(|(x, y)| *x += y);
-        let mut g_t = self.trunk.zero_grads();
-        self.trunk.backward(ct, &dh, &mut g_t, None);
-        (loss, Some([g_t, g_mu, g_ls]))
+        // The backward of each half of the actor's pass, side by side; the
+        // gradient is the first half's plus the second's.
+        let n0 = half(b);
+        let [c0t, c0m, c0s, _, _, _, _, _, _, _, c1t, c1m, c1s] = &mut self.caches;
+        let nets = [&self.trunk, &self.mu, &self.log_std];
+        let (dmu0, dmu1) = dmu.split_at(n0 * a);
+        let (dls0, dls1) = dls.split_at(n0 * a);
+        let mut g0 = None;
+        let mut g1 = None;
+        let g1_out = &mut g1;
+        crate::par::join(
+            self.config.threads,
+            move || {
+                if b > n0 {
+                    *g1_out = Some(actor_backward(nets, [c1t, c1m, c1s], dmu1, dls1));
+                }
+            },
+            || g0 = Some(actor_backward(nets, [c0t, c0m, c0s], dmu0, dls0)),
+        );
+        let mut g = g0.expect("the first half ran");
+        if let Some(g1) = g1 {
+            for (x, y) in g.iter_mut().zip(&g1) {
+                x.iter_mut().zip(y).for_each(|(x, y)| *x += y);
+            }
+        }
+        (loss, Some(g))
     }
 
     /// Every network, target, optimiser and the temperature into `st` (`sac.*`).
@@ -556,6 +672,46 @@ impl Sac {
         p.net.params[n..].copy_from_slice(&self.mu.params);
         Ok((p, cfg))
     }
+}
+
+/// Trunk, μ and log σ gradients of one pass of the actor (its caches), from
+/// the loss gradients w.r.t. μ and log σ, `[rows, act]` each.
+fn actor_backward(
+    nets: [&Mlp; 3],
+    caches: [&mut MlpCache; 3],
+    dmu: &[f32],
+    dls: &[f32],
+) -> [Vec<f32>; 3] {
+    let [trunk, mu, log_std] = nets;
+    let [ct, cm, cs] = caches;
+    let rows = dmu.len() / mu.output_dim().max(1);
+    let h_dim = mu.input_dim();
+    let (mut dh, mut dh2) = (vec![0.0; rows * h_dim], vec![0.0; rows * h_dim]);
+    let mut g_mu = mu.zero_grads();
+    mu.backward(cm, dmu, &mut g_mu, Some(&mut dh));
+    let mut g_ls = log_std.zero_grads();
+    log_std.backward(cs, dls, &mut g_ls, Some(&mut dh2));
+    dh.iter_mut().zip(&dh2).for_each(|(x, y)| *x += y);
+    let mut g_t = trunk.zero_grads();
+    trunk.backward(ct, &dh, &mut g_t, None);
+    [g_t, g_mu, g_ls]
+}
+
+/// One critic's step toward the targets `y: [b]` on `x: [b, obs + act]`;
+/// returns its loss, mean `(Q(s, a) − y)²`.
+fn critic_step(net: &mut Mlp, opt: &mut Adam, cache: &mut MlpCache, x: &[f32], y: &[f32]) -> f32 {
+    let b = y.len();
+    let q = net.forward(x, b, cache);
+    let dy: Vec<f32> = q
+        .iter()
+        .zip(y)
+        .map(|(q, y)| 2.0 * (q - y) / b as f32)
+        .collect();
+    let loss = q.iter().zip(y).map(|(q, y)| (q - y).powi(2)).sum::<f32>() / b as f32;
+    let mut g = net.zero_grads();
+    net.backward(cache, &dy, &mut g, None);
+    opt.step(&mut net.params, &g);
+    loss
 }
 
 /// Where SAC training stands (every 1,000 env steps).
@@ -849,6 +1005,24 @@ mod tests {
         let ret = greedy_return(&mut sac, &mut env);
         eprintln!("returns while training {log:?}; deterministic {ret}");
         assert!(ret > -4.0, "deterministic return {ret}; training {log:?}");
+    }
+
+    #[test]
+    fn the_critics_side_by_side_give_the_same_bits() {
+        let mut env = Line::new();
+        let mut params = |threads: usize| {
+            let cfg = SacConfig {
+                threads,
+                ..line_config()
+            };
+            let sac = train_sac(&mut env, 0, &cfg, 600, 1, 1.0, &mut |_| {}, None).unwrap();
+            let mut st = crate::nn::TensorStore::default();
+            sac.save_into(&mut st);
+            st.tensors
+        };
+        let one = params(1);
+        assert!(!one.is_empty());
+        assert_eq!(one, params(2), "threads = 2 changed the bits");
     }
 
     #[test]
