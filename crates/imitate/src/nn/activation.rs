@@ -144,6 +144,50 @@ pub(crate) mod simd {
     pub unsafe fn relu_grad8(y: __m256, g: __m256) -> __m256 {
         _mm256_and_ps(g, _mm256_cmp_ps::<_CMP_NLE_UQ>(y, _mm256_setzero_ps()))
     }
+
+    /// [`tanh8`] on 16 lanes: the same operations in the same order.
+    #[inline(always)]
+    pub unsafe fn tanh16(x: __m512) -> __m512 {
+        let c = _mm512_set1_ps;
+        let x = _mm512_max_ps(c(-7.905_311), _mm512_min_ps(c(7.905_311), x));
+        let x2 = _mm512_mul_ps(x, x);
+        let mut p = _mm512_fmadd_ps(x2, c(-2.760_768_5e-16), c(2.000_188e-13));
+        for a in [
+            -8.604_672e-11,
+            5.122_297e-8,
+            1.485_722_4e-5,
+            6.372_619_3e-4,
+            4.893_524_6e-3,
+        ] {
+            p = _mm512_fmadd_ps(x2, p, c(a));
+        }
+        let p = _mm512_mul_ps(x, p);
+        let mut q = _mm512_fmadd_ps(x2, c(1.198_258_4e-6), c(1.185_347_1e-4));
+        for b in [2.268_434_6e-3, 4.893_525e-3] {
+            q = _mm512_fmadd_ps(x2, q, c(b));
+        }
+        _mm512_div_ps(p, q)
+    }
+
+    /// [`tanh_grad8`] on 16 lanes.
+    #[inline(always)]
+    pub unsafe fn tanh_grad16(y: __m512, g: __m512) -> __m512 {
+        let one_minus = _mm512_sub_ps(_mm512_set1_ps(1.0), _mm512_mul_ps(y, y));
+        _mm512_mul_ps(g, one_minus)
+    }
+
+    /// [`relu8`] on 16 lanes.
+    #[inline(always)]
+    pub unsafe fn relu16(x: __m512) -> __m512 {
+        _mm512_max_ps(x, _mm512_setzero_ps())
+    }
+
+    /// [`relu_grad8`] on 16 lanes.
+    #[inline(always)]
+    pub unsafe fn relu_grad16(y: __m512, g: __m512) -> __m512 {
+        let keep = _mm512_cmp_ps_mask::<_CMP_NLE_UQ>(y, _mm512_setzero_ps());
+        _mm512_maskz_mov_ps(keep, g)
+    }
 }
 
 impl Activation {

@@ -165,9 +165,38 @@ pub fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
     }
 }
 
+/// Which kernels run a product.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Path {
+    /// The `gemm` crate (CPUs without AVX2 + FMA).
+    Fallback,
+    /// 8-lane registers.
+    Avx2,
+    /// 16-lane registers.
+    Avx512,
+}
+
 thread_local! {
-    /// Tests set this to run the portable path on a CPU that has AVX2.
-    static FALLBACK: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    /// Tests set this to run a narrower path than the CPU allows.
+    static FORCE: std::cell::Cell<Option<Path>> = const { std::cell::Cell::new(None) };
+}
+
+/// The widest path this CPU runs.
+fn best_path() -> Path {
+    use std::sync::OnceLock;
+    static BEST: OnceLock<Path> = OnceLock::new();
+    *BEST.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // IMITATE_NO_AVX512=1 keeps the 8-lane kernels (for comparisons).
+            let off = std::env::var_os("IMITATE_NO_AVX512").is_some();
+            return match std::is_x86_feature_detected!("avx512f") && !off {
+                true => Path::Avx512,
+                false => Path::Avx2,
+            };
+        }
+        Path::Fallback
+    })
 }
 
 /// One product `C[m,n] = start + Σ_p A[i,p]·B[p,j]`, `A[i,p]` at
@@ -188,22 +217,23 @@ impl Op {
     /// # Safety
     /// `a`, `b` and `c` must cover the regions the strides describe.
     unsafe fn run(&self, c: *mut f32, start: Start, then: Then) {
-        #[cfg(target_arch = "x86_64")]
-        let simd = has_avx2_fma();
-        #[cfg(not(target_arch = "x86_64"))]
-        let simd = false;
-        self.run_on(c, start, then, simd && !FALLBACK.get())
-    }
-
-    unsafe fn run_on(&self, c: *mut f32, start: Start, then: Then, simd: bool) {
+        let best = best_path();
+        // A forced path never widens what the CPU has.
+        let path = match (FORCE.get(), best) {
+            (Some(Path::Fallback), _) | (_, Path::Fallback) => Path::Fallback,
+            (Some(Path::Avx2), _) => Path::Avx2,
+            _ => best,
+        };
         if self.m == 0 || self.n == 0 {
             return;
         }
         #[cfg(target_arch = "x86_64")]
-        if simd {
-            return avx2::run(self, c, start, then);
+        match path {
+            Path::Avx512 => return x86::run_avx512(self, c, start, then),
+            Path::Avx2 => return x86::run_avx2(self, c, start, then),
+            Path::Fallback => {}
         }
-        let _ = simd;
+        let _ = path;
         self.fallback(c, start);
         let out = std::slice::from_raw_parts_mut(c, self.m * self.n);
         match then {
@@ -256,25 +286,18 @@ impl Op {
     }
 }
 
+/// The register kernels, written once over [`x86::Lanes`] and compiled for
+/// AVX2 (8 lanes) and AVX-512 (16 lanes). Lane for lane both run the same
+/// operations in the same order (FMA by FMA along the reduction, the same
+/// activation formulas), so a result has the same bits on either.
 #[cfg(target_arch = "x86_64")]
-fn has_avx2_fma() -> bool {
-    use std::sync::OnceLock;
-    static YES: OnceLock<bool> = OnceLock::new();
-    *YES.get_or_init(|| {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
-    })
-}
-
-#[cfg(target_arch = "x86_64")]
-mod avx2 {
+mod x86 {
     use super::{Activation, Op, Start, Then};
     use crate::nn::activation::simd;
     use std::arch::x86_64::*;
 
     /// Rows of a register tile.
     const MR: usize = 6;
-    /// Columns of a register tile (two 8-lane vectors).
-    const NR: usize = 16;
     /// Rows of `C` per block: its `A` rows stay in L1/L2 while every column
     /// strip of `B` passes over them.
     const MC: usize = 96;
@@ -283,28 +306,134 @@ mod avx2 {
     /// block of both operands in L2.
     const KC: usize = 256;
 
-    /// Lanes `0..w` set.
-    #[inline(always)]
-    unsafe fn mask(w: usize) -> __m256i {
-        let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-        _mm256_cmpgt_epi32(_mm256_set1_epi32(w.min(8) as i32), lanes)
+    /// One vector register of `W` f32 lanes and what the kernels do with it.
+    pub(super) trait Lanes {
+        type V: Copy;
+        /// Which lanes of a partial vector are in the matrix.
+        type M: Copy;
+        const W: usize;
+        unsafe fn mask(valid: usize) -> Self::M;
+        unsafe fn zero() -> Self::V;
+        unsafe fn load<const FULL: bool>(p: *const f32, m: Self::M) -> Self::V;
+        unsafe fn store<const FULL: bool>(p: *mut f32, m: Self::M, v: Self::V);
+        unsafe fn bcast(p: *const f32) -> Self::V;
+        unsafe fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+        unsafe fn tanh(x: Self::V) -> Self::V;
+        unsafe fn tanh_grad(y: Self::V, g: Self::V) -> Self::V;
+        unsafe fn relu(x: Self::V) -> Self::V;
+        unsafe fn relu_grad(y: Self::V, g: Self::V) -> Self::V;
     }
 
-    #[inline(always)]
-    unsafe fn load<const FULL: bool>(p: *const f32, m: __m256i) -> __m256 {
-        if FULL {
-            _mm256_loadu_ps(p)
-        } else {
-            _mm256_maskload_ps(p, m)
+    pub(super) struct Avx2;
+
+    impl Lanes for Avx2 {
+        type V = __m256;
+        type M = __m256i;
+        const W: usize = 8;
+        #[inline(always)]
+        unsafe fn mask(valid: usize) -> __m256i {
+            let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+            _mm256_cmpgt_epi32(_mm256_set1_epi32(valid.min(8) as i32), lanes)
+        }
+        #[inline(always)]
+        unsafe fn zero() -> __m256 {
+            _mm256_setzero_ps()
+        }
+        #[inline(always)]
+        unsafe fn load<const FULL: bool>(p: *const f32, m: __m256i) -> __m256 {
+            if FULL {
+                _mm256_loadu_ps(p)
+            } else {
+                _mm256_maskload_ps(p, m)
+            }
+        }
+        #[inline(always)]
+        unsafe fn store<const FULL: bool>(p: *mut f32, m: __m256i, v: __m256) {
+            if FULL {
+                _mm256_storeu_ps(p, v)
+            } else {
+                _mm256_maskstore_ps(p, m, v)
+            }
+        }
+        #[inline(always)]
+        unsafe fn bcast(p: *const f32) -> __m256 {
+            _mm256_broadcast_ss(&*p)
+        }
+        #[inline(always)]
+        unsafe fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
+            _mm256_fmadd_ps(a, b, c)
+        }
+        #[inline(always)]
+        unsafe fn tanh(x: __m256) -> __m256 {
+            simd::tanh8(x)
+        }
+        #[inline(always)]
+        unsafe fn tanh_grad(y: __m256, g: __m256) -> __m256 {
+            simd::tanh_grad8(y, g)
+        }
+        #[inline(always)]
+        unsafe fn relu(x: __m256) -> __m256 {
+            simd::relu8(x)
+        }
+        #[inline(always)]
+        unsafe fn relu_grad(y: __m256, g: __m256) -> __m256 {
+            simd::relu_grad8(y, g)
         }
     }
 
-    #[inline(always)]
-    unsafe fn store<const FULL: bool>(p: *mut f32, m: __m256i, v: __m256) {
-        if FULL {
-            _mm256_storeu_ps(p, v)
-        } else {
-            _mm256_maskstore_ps(p, m, v)
+    pub(super) struct Avx512;
+
+    impl Lanes for Avx512 {
+        type V = __m512;
+        type M = __mmask16;
+        const W: usize = 16;
+        #[inline(always)]
+        unsafe fn mask(valid: usize) -> __mmask16 {
+            ((1u32 << valid.min(16)) - 1) as __mmask16
+        }
+        #[inline(always)]
+        unsafe fn zero() -> __m512 {
+            _mm512_setzero_ps()
+        }
+        #[inline(always)]
+        unsafe fn load<const FULL: bool>(p: *const f32, m: __mmask16) -> __m512 {
+            if FULL {
+                _mm512_loadu_ps(p)
+            } else {
+                _mm512_maskz_loadu_ps(m, p)
+            }
+        }
+        #[inline(always)]
+        unsafe fn store<const FULL: bool>(p: *mut f32, m: __mmask16, v: __m512) {
+            if FULL {
+                _mm512_storeu_ps(p, v)
+            } else {
+                _mm512_mask_storeu_ps(p, m, v)
+            }
+        }
+        #[inline(always)]
+        unsafe fn bcast(p: *const f32) -> __m512 {
+            _mm512_set1_ps(*p)
+        }
+        #[inline(always)]
+        unsafe fn fma(a: __m512, b: __m512, c: __m512) -> __m512 {
+            _mm512_fmadd_ps(a, b, c)
+        }
+        #[inline(always)]
+        unsafe fn tanh(x: __m512) -> __m512 {
+            simd::tanh16(x)
+        }
+        #[inline(always)]
+        unsafe fn tanh_grad(y: __m512, g: __m512) -> __m512 {
+            simd::tanh_grad16(y, g)
+        }
+        #[inline(always)]
+        unsafe fn relu(x: __m512) -> __m512 {
+            simd::relu16(x)
+        }
+        #[inline(always)]
+        unsafe fn relu_grad(y: __m512, g: __m512) -> __m512 {
+            simd::relu_grad16(y, g)
         }
     }
 
@@ -363,14 +492,14 @@ mod avx2 {
         }
     }
 
-    /// `C[R, NV·8 (masked to cols)] = then(start + Σ_{p<k} A[r, p] · B[p, ·])`.
+    /// `C[R, NV·W (masked to cols)] = then(start + Σ_{p<k} A[r, p] · B[p, ·])`.
     ///
     /// # Safety
     /// Pointers at the tile's origin; the strides and `cols` describe memory
     /// the caller owns.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const R: usize, const NV: usize, const FULL: bool>(
+    unsafe fn tile<L: Lanes, const R: usize, const NV: usize, const FULL: bool>(
         k: usize,
         a: *const f32,
         a_row: usize,
@@ -382,21 +511,21 @@ mod avx2 {
         cols: usize,
         start: TileStart,
     ) {
-        let c = out.c;
-        let masks = [mask(cols), mask(cols.saturating_sub(8))];
-        let mut acc = [[_mm256_setzero_ps(); NV]; R];
+        let (c, w) = (out.c, L::W);
+        let masks = [L::mask(cols), L::mask(cols.saturating_sub(w))];
+        let mut acc = [[L::zero(); NV]; R];
         match start {
             TileStart::Zero => {}
             TileStart::Load => {
                 for (r, row) in acc.iter_mut().enumerate() {
                     for (v, x) in row.iter_mut().enumerate() {
-                        *x = load::<FULL>(c.add(r * ldc + 8 * v), masks[v]);
+                        *x = L::load::<FULL>(c.add(r * ldc + w * v), masks[v]);
                     }
                 }
             }
             TileStart::Bias(bias) => {
                 for v in 0..NV {
-                    let x = load::<FULL>(bias.add(8 * v), masks[v]);
+                    let x = L::load::<FULL>(bias.add(w * v), masks[v]);
                     for row in acc.iter_mut() {
                         row[v] = x;
                     }
@@ -405,14 +534,14 @@ mod avx2 {
         }
         let (mut ap, mut bp) = (a, b);
         for _ in 0..k {
-            let mut bv = [_mm256_setzero_ps(); NV];
+            let mut bv = [L::zero(); NV];
             for (v, x) in bv.iter_mut().enumerate() {
-                *x = load::<FULL>(bp.add(8 * v), masks[v]);
+                *x = L::load::<FULL>(bp.add(w * v), masks[v]);
             }
             for (r, row) in acc.iter_mut().enumerate() {
-                let av = _mm256_broadcast_ss(&*ap.add(r * a_row));
+                let av = L::bcast(ap.add(r * a_row));
                 for (x, bx) in row.iter_mut().zip(&bv) {
-                    *x = _mm256_fmadd_ps(av, *bx, *x);
+                    *x = L::fma(av, *bx, *x);
                 }
             }
             ap = ap.add(a_step);
@@ -420,23 +549,23 @@ mod avx2 {
         }
         for (r, row) in acc.iter().enumerate() {
             for (v, x) in row.iter().enumerate() {
-                let at = r * ldc + 8 * v;
+                let at = r * ldc + w * v;
                 let x = match out.epi {
                     Epi::Store => *x,
-                    Epi::Tanh => simd::tanh8(*x),
-                    Epi::Relu => simd::relu8(*x),
-                    Epi::TanhGrad => simd::tanh_grad8(load::<FULL>(out.y.add(at), masks[v]), *x),
-                    Epi::ReluGrad => simd::relu_grad8(load::<FULL>(out.y.add(at), masks[v]), *x),
+                    Epi::Tanh => L::tanh(*x),
+                    Epi::Relu => L::relu(*x),
+                    Epi::TanhGrad => L::tanh_grad(L::load::<FULL>(out.y.add(at), masks[v]), *x),
+                    Epi::ReluGrad => L::relu_grad(L::load::<FULL>(out.y.add(at), masks[v]), *x),
                 };
-                store::<FULL>(c.add(at), masks[v], x);
+                L::store::<FULL>(c.add(at), masks[v], x);
             }
         }
     }
 
-    /// One column strip of up to 16 columns, rows `0..rows`, in tiles of 6.
+    /// One column strip of up to `2·W` columns, rows `0..rows`, in tiles of 6.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn strip<const NV: usize, const FULL: bool>(
+    unsafe fn strip<L: Lanes, const NV: usize, const FULL: bool>(
         op: &Op,
         k: usize,
         a: *const f32,
@@ -449,7 +578,7 @@ mod avx2 {
         let n = op.n;
         macro_rules! t {
             ($r:literal, $i:expr) => {
-                tile::<$r, NV, FULL>(
+                tile::<L, $r, NV, FULL>(
                     k,
                     a.add($i * op.a_row),
                     op.a_row,
@@ -481,7 +610,7 @@ mod avx2 {
     /// Every column strip over rows `0..rows` of a block; `start(j)` says
     /// where the strip at column `j` starts.
     #[inline(always)]
-    unsafe fn block(
+    unsafe fn block<L: Lanes>(
         op: &Op,
         k: usize,
         a: *const f32,
@@ -490,25 +619,26 @@ mod avx2 {
         rows: usize,
         start: impl Fn(usize) -> TileStart,
     ) {
-        let n = op.n;
+        let (n, w) = (op.n, L::W);
         let mut j = 0;
-        while j + NR <= n {
-            strip::<2, true>(op, k, a, b.add(j), c.add(j), rows, NR, start(j));
-            j += NR;
+        while j + 2 * w <= n {
+            strip::<L, 2, true>(op, k, a, b.add(j), c.add(j), rows, 2 * w, start(j));
+            j += 2 * w;
         }
         let (cols, (b, c), s) = (n - j, (b.add(j), c.add(j)), start(j));
-        match cols {
-            0 => {}
-            1..=7 => strip::<1, false>(op, k, a, b, c, rows, cols, s),
-            8 => strip::<1, true>(op, k, a, b, c, rows, cols, s),
-            _ => strip::<2, false>(op, k, a, b, c, rows, cols, s),
+        if cols == 0 {
+        } else if cols < w {
+            strip::<L, 1, false>(op, k, a, b, c, rows, cols, s)
+        } else if cols == w {
+            strip::<L, 1, true>(op, k, a, b, c, rows, cols, s)
+        } else {
+            strip::<L, 2, false>(op, k, a, b, c, rows, cols, s)
         }
     }
 
-    /// # Safety
-    /// As [`Op::run`]; the CPU has AVX2 and FMA.
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn run(op: &Op, c: *mut f32, start: Start, then: Then) {
+    /// The whole product in `L`'s registers.
+    #[inline(always)]
+    unsafe fn run<L: Lanes>(op: &Op, c: *mut f32, start: Start, then: Then) {
         let (m, n, k) = (op.m, op.n, op.k);
         let (epi, y) = Epi::of(then);
         let c = Out { c, y, epi };
@@ -530,9 +660,9 @@ mod avx2 {
                 let kc = KC.min(k - p);
                 let (a, b) = (op.a.add(p * op.a_step), op.b.add(p * op.ldb));
                 if p == 0 {
-                    block(op, kc, a, b, c, m, first);
+                    block::<L>(op, kc, a, b, c, m, first);
                 } else {
-                    block(op, kc, a, b, c, m, |_| TileStart::Load);
+                    block::<L>(op, kc, a, b, c, m, |_| TileStart::Load);
                 }
                 p += kc;
                 if p >= k {
@@ -543,17 +673,24 @@ mod avx2 {
         let mut i = 0;
         while i < m {
             let rows = MC.min(m - i);
-            block(
-                op,
-                k,
-                op.a.add(i * op.a_row),
-                op.b,
-                c.add(i * n),
-                rows,
-                first,
-            );
+            let a = op.a.add(i * op.a_row);
+            block::<L>(op, k, a, op.b, c.add(i * n), rows, first);
             i += rows;
         }
+    }
+
+    /// # Safety
+    /// As [`Op::run`]; the CPU has AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn run_avx2(op: &Op, c: *mut f32, start: Start, then: Then) {
+        run::<Avx2>(op, c, start, then)
+    }
+
+    /// # Safety
+    /// As [`Op::run`]; the CPU has AVX-512F (and AVX2 and FMA).
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) unsafe fn run_avx512(op: &Op, c: *mut f32, start: Start, then: Then) {
+        run::<Avx512>(op, c, start, then)
     }
 }
 
@@ -588,19 +725,32 @@ mod tests {
             .all(|(p, q)| (*p as f64 - q).abs() < tol * (1.0 + q.abs()))
     }
 
-    #[test]
-    fn three_layouts_match_naive_product() {
-        three_layouts(false);
-        FALLBACK.set(true);
-        three_layouts(true);
-        FALLBACK.set(false);
+    /// Runs `f` on every path this CPU has, each forced in turn.
+    fn each_path(f: impl Fn(Path)) {
+        for p in [Path::Fallback, Path::Avx2, Path::Avx512] {
+            if p == Path::Avx512 && best_path() != Path::Avx512 {
+                continue;
+            }
+            FORCE.set(Some(p));
+            f(p);
+        }
+        FORCE.set(None);
     }
 
-    fn three_layouts(fallback: bool) {
-        // Shapes on both sides of every tile edge (6 rows, 8 / 16 columns,
-        // 96-row blocks, 256-step reduction blocks), and empty reductions.
+    #[test]
+    fn three_layouts_match_naive_product() {
+        each_path(three_layouts);
+    }
+
+    fn three_layouts(fallback: Path) {
+        // Shapes on both sides of every tile edge (6 rows, 8 / 16 / 32
+        // columns, 96-row blocks, 256-step reduction blocks), and empty
+        // reductions.
         let shapes = [
             (7, 5, 3),
+            (5, 9, 33),
+            (3, 20, 48),
+            (4, 7, 31),
             (1, 1, 1),
             (6, 12, 16),
             (13, 100, 100),
@@ -619,7 +769,7 @@ mod tests {
             // Garbage in dst must not leak into a non-accumulating product.
             let mut c = vec![f32::NAN; m * n];
             matmul(&mut c, &a, &b, m, k, n, false);
-            assert!(ok(&c), "nn {m}x{k}x{n} (fallback: {fallback})");
+            assert!(ok(&c), "nn {m}x{k}x{n} ({fallback:?})");
             let mut c = vec![f32::NAN; m * n];
             matmul_tn(&mut c, &transpose(&a, m, k), &b, k, m, n, false);
             assert!(ok(&c), "tn {m}x{k}x{n}");
@@ -642,14 +792,55 @@ mod tests {
 
     #[test]
     fn fused_activations_equal_the_separate_pass_bit_for_bit() {
-        fused_activations();
-        FALLBACK.set(true);
-        fused_activations();
-        FALLBACK.set(false);
+        each_path(|_| fused_activations());
+    }
+
+    /// The 16-lane kernels give the 8-lane kernels' bits, products and
+    /// epilogues alike, so a result does not depend on the CPU's width.
+    #[test]
+    fn avx512_and_avx2_agree_bit_for_bit() {
+        if best_path() != Path::Avx512 {
+            eprintln!("no AVX-512 here: nothing to compare");
+            return;
+        }
+        for &(m, k, n) in &[
+            (13, 100, 100),
+            (7, 12, 5),
+            (9, 6, 33),
+            (300, 17, 6),
+            (40, 300, 47),
+        ] {
+            let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+            let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
+            let y: Vec<f32> = (0..m * n).map(|i| (i as f32 * 0.29).sin()).collect();
+            let bias: Vec<f32> = (0..n).map(|i| i as f32 * 0.1 - 0.5).collect();
+            let at = transpose(&a, m, k);
+            let run = |p: Path| {
+                FORCE.set(Some(p));
+                let mut outs = Vec::new();
+                for act in [Activation::Tanh, Activation::Relu] {
+                    for then in [Then::Act(act), Then::ActGrad(act, &y)] {
+                        let mut c = vec![f32::NAN; m * n];
+                        matmul_then(&mut c, &a, &b, m, k, n, Start::Bias(&bias), then);
+                        outs.push(c);
+                    }
+                }
+                let mut c = vec![0.5; m * n];
+                matmul_tn(&mut c, &at, &b, k, m, n, true);
+                outs.push(c);
+                FORCE.set(None);
+                outs
+            };
+            let (wide, narrow) = (run(Path::Avx512), run(Path::Avx2));
+            for (i, (w, n8)) in wide.iter().zip(&narrow).enumerate() {
+                let same = w.iter().zip(n8).all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "{m}x{k}x{n}, product {i}: AVX-512 and AVX2 differ");
+            }
+        }
     }
 
     fn fused_activations() {
-        for &(m, k, n) in &[(13, 100, 100), (7, 12, 5), (9, 6, 17)] {
+        for &(m, k, n) in &[(13, 100, 100), (7, 12, 5), (9, 6, 17), (5, 20, 37)] {
             let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
             let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
             let y: Vec<f32> = (0..m * n).map(|i| (i as f32 * 0.29).sin()).collect();
