@@ -117,6 +117,19 @@ pub struct MlpCache {
     delta_next: Vec<f32>,
     /// `wt[l]: [fan_out, fan_in]` layer `l`'s weight transposed, for the input gradients.
     wt: Vec<Vec<f32>>,
+    /// `[fan_out, fan_in]` a thin layer's weight gradient, transposed while
+    /// the chunks add to it (see [`thin`]).
+    gwt: Vec<f32>,
+}
+
+/// Whether layer `fan_in → fan_out` sums its weight gradient transposed.
+/// Why: `dW = xᵀ·δ` with 1-2 output columns fills one or two lanes of each
+/// register (a 64→2 policy head: 11 row tiles, 6 broadcasts and 6 FMAs per
+/// row of the batch); `dWᵀ = δᵀ·x` puts the 64 inputs across the lanes
+/// instead. Every element is still summed from its old value over the rows
+/// in order, so the bits do not change.
+fn thin(fan_in: usize, fan_out: usize) -> bool {
+    fan_out <= 4 && fan_in >= 16
 }
 
 impl MlpCache {
@@ -342,6 +355,7 @@ impl Mlp {
             delta,
             delta_next,
             wt,
+            gwt,
             ..
         } = cache;
         let out_dim = self.output_dim();
@@ -359,6 +373,17 @@ impl Mlp {
             }
         }
         let mut dx = dx;
+        // Thin layers' gradients are summed transposed: start from the old values.
+        let thin_layer = self.layers.iter().rposition(|l| thin(l.fan_in, l.fan_out));
+        if let (Some(i), Some(grads)) = (thin_layer, grads.as_deref()) {
+            let l = self.layers[i];
+            transpose(
+                &grads[l.w..l.w + l.fan_in * l.fan_out],
+                l.fan_in,
+                l.fan_out,
+                gwt,
+            );
+        }
         for r0 in (0..batch).step_by(CHUNK) {
             let rows = CHUNK.min(batch - r0);
             let chunk = |w: usize| r0 * w..(r0 + rows) * w;
@@ -374,8 +399,13 @@ impl Mlp {
                 let x = &acts[i][chunk(fi)];
                 if let Some(grads) = grads.as_deref_mut() {
                     let (gw, gb) = grads[l.w..l.b + fo].split_at_mut(fi * fo);
-                    // dW[fan_in, fan_out] += xᵀ · delta
-                    matmul_tn(gw, x, d, rows, fi, fo, true);
+                    if thin_layer == Some(i) {
+                        // dWᵀ[fan_out, fan_in] += deltaᵀ · x
+                        matmul_tn(gwt, d, x, rows, fo, fi, true);
+                    } else {
+                        // dW[fan_in, fan_out] += xᵀ · delta
+                        matmul_tn(gw, x, d, rows, fi, fo, true);
+                    }
                     for row in d.chunks_exact(fo) {
                         gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
                     }
@@ -396,6 +426,15 @@ impl Mlp {
             if let Some(dx) = dx.as_deref_mut() {
                 let w = self.input_dim();
                 dx[chunk(w)].copy_from_slice(&delta[..rows * w]);
+            }
+        }
+        if let (Some(i), Some(grads)) = (thin_layer, grads) {
+            let l = self.layers[i];
+            let gw = &mut grads[l.w..l.w + l.fan_in * l.fan_out];
+            for (o, row) in gwt.chunks_exact(l.fan_in).enumerate() {
+                for (p, &v) in row.iter().enumerate() {
+                    gw[p * l.fan_out + o] = v;
+                }
             }
         }
     }
@@ -533,6 +572,13 @@ mod tests {
     #[test]
     fn gradients_match_finite_differences_tanh() {
         grad_check(MlpConfig::new(4, &[6, 5], 3, Activation::Tanh), 1e-2);
+    }
+
+    #[test]
+    fn gradients_match_finite_differences_thin_output() {
+        // A 20 → 2 output layer sums its weight gradient transposed.
+        assert!(thin(20, 2));
+        grad_check(MlpConfig::new(4, &[20], 2, Activation::Tanh), 1e-2);
     }
 
     #[test]
