@@ -20,20 +20,23 @@ pub enum Activation {
     Identity,
 }
 
+// The fit's coefficients (numerator A, denominator B) and the clamp beyond
+// which it returns ±1 to f32 precision.
+const A1: f32 = 4.893_524_6e-3;
+const A3: f32 = 6.372_619_3e-4;
+const A5: f32 = 1.485_722_4e-5;
+const A7: f32 = 5.122_297e-8;
+const A9: f32 = -8.604_672e-11;
+const A11: f32 = 2.000_188e-13;
+const A13: f32 = -2.760_768_5e-16;
+const B0: f32 = 4.893_525e-3;
+const B2: f32 = 2.268_434_6e-3;
+const B4: f32 = 1.185_347_1e-4;
+const B6: f32 = 1.198_258_4e-6;
+const CLAMP: f32 = 7.905_311;
+
 macro_rules! tanh_body {
     ($x:expr, $fma:expr) => {{
-        const A1: f32 = 4.893_524_6e-3;
-        const A3: f32 = 6.372_619_3e-4;
-        const A5: f32 = 1.485_722_4e-5;
-        const A7: f32 = 5.122_297e-8;
-        const A9: f32 = -8.604_672e-11;
-        const A11: f32 = 2.000_188e-13;
-        const A13: f32 = -2.760_768_5e-16;
-        const B0: f32 = 4.893_525e-3;
-        const B2: f32 = 2.268_434_6e-3;
-        const B4: f32 = 1.185_347_1e-4;
-        const B6: f32 = 1.198_258_4e-6;
-        const CLAMP: f32 = 7.905_311;
         let fma = $fma;
         let x: f32 = $x.clamp(-CLAMP, CLAMP);
         let x2 = x * x;
@@ -101,29 +104,36 @@ pub(crate) mod simd {
         _mm256_storeu_ps(p, v)
     }
 
-    /// The fast tanh of the module docs. NaN stays NaN (the clamp passes it
-    /// through: `min`/`max` return their second operand when one is NaN).
+    /// The fast tanh of the module docs on a register, in its intrinsics:
+    /// the scalar form's operations in the same order. NaN stays NaN (the
+    /// clamp passes it through: `min`/`max` return their second operand
+    /// when one is NaN).
+    macro_rules! tanh_lanes {
+        ($x:expr, $set1:ident, $min:ident, $max:ident, $mul:ident, $fma:ident, $div:ident) => {{
+            use super::{A1, A11, A13, A3, A5, A7, A9, B0, B2, B4, B6, CLAMP};
+            let c = $set1;
+            let x = $max(c(-CLAMP), $min(c(CLAMP), $x));
+            let x2 = $mul(x, x);
+            let mut p = $fma(x2, c(A13), c(A11));
+            for a in [A9, A7, A5, A3, A1] {
+                p = $fma(x2, p, c(a));
+            }
+            let p = $mul(x, p);
+            let mut q = $fma(x2, c(B6), c(B4));
+            for b in [B2, B0] {
+                q = $fma(x2, q, c(b));
+            }
+            $div(p, q)
+        }};
+    }
+
+    /// The fast tanh on 8 lanes.
     #[inline(always)]
     pub unsafe fn tanh8(x: __m256) -> __m256 {
-        let c = _mm256_set1_ps;
-        let x = _mm256_max_ps(c(-7.905_311), _mm256_min_ps(c(7.905_311), x));
-        let x2 = _mm256_mul_ps(x, x);
-        let mut p = _mm256_fmadd_ps(x2, c(-2.760_768_5e-16), c(2.000_188e-13));
-        for a in [
-            -8.604_672e-11,
-            5.122_297e-8,
-            1.485_722_4e-5,
-            6.372_619_3e-4,
-            4.893_524_6e-3,
-        ] {
-            p = _mm256_fmadd_ps(x2, p, c(a));
-        }
-        let p = _mm256_mul_ps(x, p);
-        let mut q = _mm256_fmadd_ps(x2, c(1.198_258_4e-6), c(1.185_347_1e-4));
-        for b in [2.268_434_6e-3, 4.893_525e-3] {
-            q = _mm256_fmadd_ps(x2, q, c(b));
-        }
-        _mm256_div_ps(p, q)
+        use std::arch::x86_64::{_mm256_div_ps as div, _mm256_fmadd_ps as fma};
+        use std::arch::x86_64::{_mm256_max_ps as max, _mm256_min_ps as min};
+        use std::arch::x86_64::{_mm256_mul_ps as mul, _mm256_set1_ps as set1};
+        tanh_lanes!(x, set1, min, max, mul, fma, div)
     }
 
     /// `g · (1 - y²)`: tanh's backward from its output.
@@ -145,28 +155,13 @@ pub(crate) mod simd {
         _mm256_and_ps(g, _mm256_cmp_ps::<_CMP_NLE_UQ>(y, _mm256_setzero_ps()))
     }
 
-    /// [`tanh8`] on 16 lanes: the same operations in the same order.
+    /// The fast tanh on 16 lanes.
     #[inline(always)]
     pub unsafe fn tanh16(x: __m512) -> __m512 {
-        let c = _mm512_set1_ps;
-        let x = _mm512_max_ps(c(-7.905_311), _mm512_min_ps(c(7.905_311), x));
-        let x2 = _mm512_mul_ps(x, x);
-        let mut p = _mm512_fmadd_ps(x2, c(-2.760_768_5e-16), c(2.000_188e-13));
-        for a in [
-            -8.604_672e-11,
-            5.122_297e-8,
-            1.485_722_4e-5,
-            6.372_619_3e-4,
-            4.893_524_6e-3,
-        ] {
-            p = _mm512_fmadd_ps(x2, p, c(a));
-        }
-        let p = _mm512_mul_ps(x, p);
-        let mut q = _mm512_fmadd_ps(x2, c(1.198_258_4e-6), c(1.185_347_1e-4));
-        for b in [2.268_434_6e-3, 4.893_525e-3] {
-            q = _mm512_fmadd_ps(x2, q, c(b));
-        }
-        _mm512_div_ps(p, q)
+        use std::arch::x86_64::{_mm512_div_ps as div, _mm512_fmadd_ps as fma};
+        use std::arch::x86_64::{_mm512_max_ps as max, _mm512_min_ps as min};
+        use std::arch::x86_64::{_mm512_mul_ps as mul, _mm512_set1_ps as set1};
+        tanh_lanes!(x, set1, min, max, mul, fma, div)
     }
 
     /// [`tanh_grad8`] on 16 lanes.
