@@ -446,10 +446,8 @@ pub fn backward_all(disc: &Discriminator, passes: &mut [Backward], grads: &mut D
         }
     }
     // Largest parts first: whichever thread is free takes the small ones.
-    let mut order: Vec<usize> = (0..passes.len()).collect();
-    order.sort_by_key(|&i| std::cmp::Reverse(passes[i].pass.ranges.first().map_or(0, |r| r.len())));
-    let mut jobs: Vec<Option<&mut Backward>> = passes.iter_mut().map(Some).collect();
-    let mut ordered: Vec<&mut Backward> = order.iter().filter_map(|&i| jobs[i].take()).collect();
+    let mut ordered: Vec<&mut Backward> = passes.iter_mut().collect();
+    ordered.sort_by_key(|b| std::cmp::Reverse(b.pass.ranges.first().map_or(0, |r| r.len())));
     crate::par::scope(threads, |sc| {
         for b in ordered.iter_mut() {
             let (dd, dqc, dqe) = (b.dd, b.dqc, b.dqe);
