@@ -12,9 +12,8 @@
 
 use std::time::Instant;
 
-use super::config::BodyOptimizers;
 use super::disc_step::{draw_rows, gather_rows, DiscOpt, DiscStep, PenaltyPass};
-use super::discriminator::{backward_all, Backward, SplitPass};
+use super::discriminator::{Backward, SplitPass};
 use super::expert_data::{pairs, ExpertData};
 use super::learner::Learner;
 use super::method::RowHeads;
@@ -203,7 +202,7 @@ impl AdversarialTrainer {
                 gp: &mut gp,
             };
             method.disc_losses(&mut step);
-            let per_head = cfg.body_optimizers == BodyOptimizers::PerHead && disc.qc.is_some();
+            let per_head = self.opt.per_head();
             let main = Backward {
                 pass: &mut pass,
                 dd: Some(&dd),
@@ -214,13 +213,7 @@ impl AdversarialTrainer {
             if per_head {
                 // Q^c's terms through the body once more, for the body's second Adam.
                 grads_q.zero();
-                let q_terms = Backward {
-                    pass: &mut pass,
-                    dd: None,
-                    dqc: Some(&dqc),
-                    dqe: None,
-                };
-                backward_all(disc, &mut [q_terms], &mut grads_q);
+                pass.backward(disc, None, Some(&dqc), None, &mut grads_q);
                 grads
                     .qc
                     .iter_mut()

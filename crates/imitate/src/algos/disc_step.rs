@@ -304,12 +304,19 @@ impl DiscOpt {
         };
         DiscOpt {
             body: Adam::new(a, disc.body.num_params()),
-            body_q: (c.body_optimizers == BodyOptimizers::PerHead)
+            // Without a Q^c head there are no Q^c terms: one Adam.
+            body_q: (c.body_optimizers == BodyOptimizers::PerHead && disc.qc.is_some())
                 .then(|| Adam::new(q, disc.body.num_params())),
             d: Adam::new(a, disc.d.num_params()),
             qc: disc.qc.as_ref().map(|m| Adam::new(q, m.num_params())),
             qe: disc.qe.as_ref().map(|m| Adam::new(a, m.num_params())),
         }
+    }
+
+    /// Whether the body has a second Adam for `Q^c`'s terms
+    /// ([`BodyOptimizers::PerHead`] on a discriminator with a `Q^c` head).
+    pub fn per_head(&self) -> bool {
+        self.body_q.is_some()
     }
 
     /// Adds every part's optimiser state under `opt.disc.*`.
