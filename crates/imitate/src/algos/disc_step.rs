@@ -442,5 +442,15 @@ mod tests {
             moved(BodyOptimizers::PerHead, 1.0, 1.0),
             c.lr + c.qc_lr
         ));
+        // Without a Q^c head (GAIL) there is one Adam, and a step needs no Q^c gradient.
+        let c = DiscConfig {
+            body_optimizers: BodyOptimizers::PerHead,
+            ..Default::default()
+        };
+        let mut gail = Discriminator::new(3, 0, 0, &DiscShape::default(), &mut seeded(1)).unwrap();
+        let mut opt = DiscOpt::new(&gail, &c);
+        assert!(!opt.per_head());
+        let mut g = gail.zero_grads();
+        opt.step(&mut gail, &c, &mut g, None);
     }
 }
