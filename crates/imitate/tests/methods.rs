@@ -105,13 +105,23 @@ fn labels_let_ess_infogail_separate_modes_that_gail_does_not() {
         .map(|s| s.eval.as_ref().unwrap().nmi)
         .collect();
     let gail: Vec<f64> = (0..2).map(|s| final_nmi("gail", s, &d, &mut clf)).collect();
-    // Fig. 6's measure: the semi-supervised Q^c names the modes of unseen expert rows.
+    // Fig. 6's measure: the semi-supervised Q^c names the modes of the expert rows
+    // without labels, every mode (balanced accuracy).
     let qc: Vec<f64> = ess_runs
         .iter()
         .map(|s| s.qc_expert_accuracy.unwrap())
         .collect();
-    eprintln!("Q^c accuracy on held-back expert rows {qc:?}");
+    eprintln!("Q^c balanced accuracy on the expert rows without labels {qc:?}");
     assert!(qc.iter().all(|&a| a > 0.5), "{qc:?}");
+    for s in &ess_runs {
+        // Every mode of the pool is measured (the held-back split alone holds
+        // none of the largest mode), and the figure is their mean.
+        let per_mode = s.qc_accuracy_per_mode.as_ref().unwrap();
+        assert_eq!(per_mode.len(), d.num_modes);
+        assert!(per_mode.iter().all(|a| (0.0..=1.0).contains(a)), "{per_mode:?}");
+        let mean = per_mode.iter().sum::<f64>() / per_mode.len() as f64;
+        assert!((mean - s.qc_expert_accuracy.unwrap()).abs() < 1e-12);
+    }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     eprintln!("NMI ess-infogail {ess:?}, gail {gail:?}");
     assert!(mean(&ess) > 0.6, "Ess-InfoGAIL NMI {ess:?}");

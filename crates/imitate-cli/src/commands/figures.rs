@@ -176,8 +176,8 @@ pub fn fig5(dir: &Path, env: Option<&str>, out: &Path, ui: &Ui) -> Result<()> {
     Ok(())
 }
 
-/// Fig. 6: per method, the accuracy of `Q^c` on expert rows the learner
-/// never saw against the labeled fraction of the sweep's variants; the
+/// Fig. 6: per method, the balanced accuracy of `Q^c` on the expert rows
+/// without labels (`TrainSummary::qc_expert_accuracy`) against the labeled fraction of the sweep's variants; the
 /// paper's one quoted figure (about 92% at 0.5% on Reacher) is marked.
 pub fn fig6(dir: &Path, out: &Path, ui: &Ui) -> Result<()> {
     let (spec, cells) = cells_of(dir)?;

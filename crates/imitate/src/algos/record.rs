@@ -192,11 +192,19 @@ pub struct TrainSummary {
     pub expert_ent: f64,
     /// Final `p(c)`.
     pub prior: Vec<f32>,
-    /// Accuracy of the final `Q^c` head on expert rows the learner never saw
-    /// (the held-back split; without one, the unlabeled rows), against their
-    /// true modes, code `j` taken as mode `j`: the paper's Fig. 6 measure.
-    /// `None` for methods without an unconditional `Q^c`.
+    /// Balanced accuracy of the final `Q^c` head on the expert pool without
+    /// labels (the unlabeled and held-back splits: `per_mode` rows of every
+    /// mode), against the true modes, code `j` taken as mode `j`: the mean of
+    /// [`qc_accuracy_per_mode`](Self::qc_accuracy_per_mode) over the modes
+    /// present, the paper's Fig. 6 measure. Balanced because the held-back
+    /// split alone holds only what the imbalance removed (nothing of the
+    /// largest mode) and the unlabeled split alone is dominated by it. The
+    /// labeled rows are left out; the unlabeled ones reached `Q^c` without
+    /// their modes only. `None` for methods without an unconditional `Q^c`.
     pub qc_expert_accuracy: Option<f64>,
+    /// `Q^c`'s accuracy on each mode's rows of that pool (NaN for a mode
+    /// without rows).
+    pub qc_accuracy_per_mode: Option<Vec<f64>>,
     /// Final evaluation.
     pub eval: Option<EvalResult>,
 }

@@ -211,7 +211,10 @@ pub fn train_from(
     summary.env_steps_per_s = summary.env_steps as f64 / summary.wall_s;
     let learner = trainer.into_learner();
     summary.prior = learner.latent.probs();
-    summary.qc_expert_accuracy = qc_expert_accuracy(&learner, demos);
+    if let Some((acc, per_mode)) = qc_expert_accuracy(&learner, demos) {
+        summary.qc_expert_accuracy = Some(acc);
+        summary.qc_accuracy_per_mode = Some(per_mode);
+    }
     if let Some(rd) = run {
         learner.to_store(cfg)?.save(&rd.checkpoint("final"))?;
         rd.write_summary(&summary)?;
@@ -224,25 +227,19 @@ pub fn train_from(
     Ok((summary, learner))
 }
 
-/// See [`TrainSummary::qc_expert_accuracy`].
-pub fn qc_expert_accuracy(learner: &Learner, demos: &DemoSet) -> Option<f64> {
+/// See [`TrainSummary::qc_expert_accuracy`]: `(balanced accuracy, accuracy
+/// per mode)`.
+pub fn qc_expert_accuracy(learner: &Learner, demos: &DemoSet) -> Option<(f64, Vec<f64>)> {
     use crate::data::Split;
     let disc = learner.disc.as_ref()?;
     let d = &demos.data;
     if disc.qc.is_none() || disc.body.input_dim() != d.obs_dim + d.act_dim {
         return None;
     }
-    let known = |i: &usize| d.mode[*i] >= 0;
-    let mut rows: Vec<usize> = (0..d.len())
-        .filter(|&i| d.split[i] == Split::HeldBack as u8)
-        .filter(known)
+    let rows: Vec<usize> = (0..d.len())
+        .filter(|&i| d.split[i] != Split::Labeled as u8 && d.mode[i] >= 0)
+        .filter(|&i| (d.mode[i] as usize) < demos.num_modes)
         .collect();
-    if rows.is_empty() {
-        rows = (0..d.len())
-            .filter(|&i| d.split[i] == Split::Unlabeled as u8)
-            .filter(known)
-            .collect();
-    }
     if rows.is_empty() {
         return None;
     }
@@ -251,15 +248,24 @@ pub fn qc_expert_accuracy(learner: &Learner, demos: &DemoSet) -> Option<f64> {
     let x = super::expert_data::pairs(&sel.obs, &sel.actions, d.obs_dim, d.act_dim, None);
     let w = d.obs_dim + d.act_dim;
     let mut pass = super::discriminator::DiscPass::default();
-    let mut hits = 0usize;
+    // Per mode: (hits, rows).
+    let mut tally = vec![(0usize, 0usize); demos.num_modes];
     for (chunk, modes) in x.chunks(4096 * w).zip(sel.mode.chunks(4096)) {
         disc.forward(chunk, modes.len(), &mut pass);
         let k = pass.qc().len() / modes.len();
         for (logits, &m) in pass.qc().chunks_exact(k).zip(modes) {
-            hits += (crate::metrics::classifier::argmax(logits) as i64 == m) as usize;
+            let t = &mut tally[m as usize];
+            t.0 += (crate::metrics::classifier::argmax(logits) as i64 == m) as usize;
+            t.1 += 1;
         }
     }
-    Some(hits as f64 / rows.len() as f64)
+    let per_mode: Vec<f64> = tally
+        .iter()
+        .map(|&(h, n)| if n == 0 { f64::NAN } else { h as f64 / n as f64 })
+        .collect();
+    let present: Vec<f64> = per_mode.iter().copied().filter(|a| !a.is_nan()).collect();
+    let balanced = present.iter().sum::<f64>() / present.len() as f64;
+    Some((balanced, per_mode))
 }
 
 /// A new run's inputs; [`start_run`] checks them all before it writes anything.
