@@ -60,6 +60,11 @@ pub struct ExpertConfig {
     /// Write the resume point `mode-K.resume.safetensors` every this many
     /// iterations (0: never); `imitate expert --resume` continues from it.
     pub resume_every: usize,
+    /// Standard deviation of Gaussian noise added to every action while
+    /// training, after the policy's own sampling, then clipped to ±1 (see
+    /// [`super::action_noise`]): set it to the demonstrations' noise
+    /// ([`EXPERT_NOISE`]) so the expert does not fall under it. 0: none.
+    pub action_noise: f32,
 }
 
 impl ExpertConfig {
@@ -77,6 +82,12 @@ impl ExpertConfig {
         }
         crate::error::at_least("total_env_steps", self.total_env_steps, 1)?;
         crate::error::at_least("eval_episodes", self.eval_episodes, 1)?;
+        if !(0.0..=1.0).contains(&self.action_noise) {
+            return Err(Error::config(
+                "action_noise",
+                format!("{} is not in [0, 1]", self.action_noise),
+            ));
+        }
         crate::error::positive("reward_scale", self.reward_scale as f64)
     }
 }
@@ -107,6 +118,7 @@ impl Default for ExpertConfig {
             reward_scale: 1.0,
             normalize_obs: false,
             resume_every: 20,
+            action_noise: 0.0,
         }
     }
 }
@@ -314,7 +326,7 @@ fn train_sac_expert(
         stamp(&mut st, config, seed, seconds0 + t.elapsed().as_secs_f64());
         st.save(&point)
     };
-    let mut env = make_env()?;
+    let mut env = noisy(make_env()?, config.action_noise);
     let max_steps = env.spec().max_steps.max(1) as f64;
     let mut recent = Vec::new();
     let sac = super::sac::train_sac(
@@ -357,6 +369,15 @@ fn train_sac_expert(
         std::fs::remove_file(&point).map_err(|e| Error::io(&point, e))?;
     }
     Ok(rec)
+}
+
+/// `env` with [`ExpertConfig::action_noise`] on its actions, if any.
+fn noisy(env: Box<dyn Env>, std: f32) -> Box<dyn Env> {
+    if std > 0.0 {
+        Box::new(super::action_noise::ActionNoiseEnv::new(env, std))
+    } else {
+        env
+    }
 }
 
 /// Where the resume point of `mode`'s training lives: `DIR/mode-K.resume.safetensors`.
@@ -432,7 +453,7 @@ fn train_expert_from(
         None => (Vec::new(), 0.0),
     };
     let learning_env = || -> Result<Box<dyn Env>> {
-        let env = make_env()?;
+        let env = noisy(make_env()?, config.action_noise);
         Ok(match &norm {
             Some(n) => Box::new(NormalizedEnv::new(env, n.clone(), true)),
             None => env,

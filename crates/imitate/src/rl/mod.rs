@@ -1,6 +1,7 @@
 //! Reinforcement learning: a Gaussian policy, the latent codes it is
 //! conditioned on (fixed per episode), rollouts, and PPO with GAE.
 
+pub mod action_noise;
 pub mod expert;
 pub mod latent;
 pub mod normalize;

@@ -1,0 +1,144 @@
+//! Training an expert under the noise its demonstrations will carry.
+//!
+//! Demonstrations act with `clip(tanh(mean) + N(0, σ²), ±1)` (the authors'
+//! expert noise). PPO explores with its own noise *before* the tanh, which
+//! vanishes where the policy saturates, so a locomotion expert that never
+//! falls deterministically can fall in most noisy demonstration episodes.
+//! [`ActionNoiseEnv`] adds the demonstrations' noise *after* the policy, as
+//! part of the env's dynamics, so the expert learns to stand on it.
+//!
+//! The noise of step `t` of an episode is drawn from a generator seeded by the
+//! episode's reset seed and `t` alone, so a saved state is just `(seed, t)`
+//! and a resumed training continues bit for bit.
+
+use super::super::env::{Env, EnvSpec, StepResult};
+use crate::error::Result;
+use crate::rng::{child_seed, normal, seeded};
+
+/// An env whose actions get `N(0, std²)` noise added, then clipped to ±1.
+pub struct ActionNoiseEnv {
+    inner: Box<dyn Env>,
+    std: f32,
+    /// The running episode's reset seed.
+    seed: u64,
+    /// Steps taken in the running episode.
+    t: u64,
+    noisy: Vec<f32>,
+}
+
+impl ActionNoiseEnv {
+    /// Wraps `inner`; `std` is the noise's standard deviation (in action units).
+    pub fn new(inner: Box<dyn Env>, std: f32) -> Self {
+        let n = inner.spec().act_dim;
+        ActionNoiseEnv {
+            inner,
+            std,
+            seed: 0,
+            t: 0,
+            noisy: vec![0.0; n],
+        }
+    }
+}
+
+/// `clip(a + std · z, ±1)` with `z` standard normal from `(seed, t)`.
+fn perturb(action: &[f32], std: f32, seed: u64, t: u64, out: &mut [f32]) {
+    let mut rng = seeded(child_seed(seed ^ 0x6E6F_6973_6521, t));
+    for (o, &a) in out.iter_mut().zip(action) {
+        *o = (a + std * normal(&mut rng)).clamp(-1.0, 1.0);
+    }
+}
+
+impl Env for ActionNoiseEnv {
+    fn spec(&self) -> &EnvSpec {
+        self.inner.spec()
+    }
+    fn reset(&mut self, seed: u64, mode: Option<usize>, obs: &mut [f32]) -> usize {
+        self.seed = seed;
+        self.t = 0;
+        self.inner.reset(seed, mode, obs)
+    }
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> StepResult {
+        perturb(action, self.std, self.seed, self.t, &mut self.noisy);
+        self.t += 1;
+        self.inner.step(&self.noisy, obs)
+    }
+    fn mode(&self) -> usize {
+        self.inner.mode()
+    }
+    fn position(&self) -> Option<[f32; 2]> {
+        self.inner.position()
+    }
+    fn goal_distance(&self) -> Option<f64> {
+        self.inner.goal_distance()
+    }
+    fn dt(&self) -> Option<f64> {
+        self.inner.dt()
+    }
+    fn take_error(&mut self) -> Option<crate::Error> {
+        self.inner.take_error()
+    }
+    fn state(&self) -> Option<serde_json::Value> {
+        Some(serde_json::json!({
+            "inner": self.inner.state()?,
+            "noise_seed": self.seed,
+            "noise_t": self.t,
+        }))
+    }
+    fn set_state(&mut self, s: &serde_json::Value) -> Result<()> {
+        let id = &self.inner.spec().id;
+        self.seed = crate::env::state_field(id, s, "noise_seed")?;
+        self.t = crate::env::state_field(id, s, "noise_t")?;
+        let inner = s.get("inner").cloned().unwrap_or(serde_json::Value::Null);
+        self.inner.set_state(&inner)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::make;
+
+    fn rollout(env: &mut dyn Env, steps: usize) -> Vec<f32> {
+        let spec = env.spec().clone();
+        let mut obs = vec![0.0; spec.obs_dim];
+        env.reset(3, Some(1), &mut obs);
+        let act = vec![0.3; spec.act_dim];
+        let mut out = Vec::new();
+        for _ in 0..steps {
+            env.step(&act, &mut obs);
+            out.extend_from_slice(&obs);
+        }
+        out
+    }
+
+    #[test]
+    fn noise_moves_the_state_and_zero_noise_does_not() {
+        let clean = rollout(make("trajectory2d", None).unwrap().as_mut(), 20);
+        let mut zero = ActionNoiseEnv::new(make("trajectory2d", None).unwrap(), 0.0);
+        assert_eq!(rollout(&mut zero, 20), clean);
+        let mut noisy = ActionNoiseEnv::new(make("trajectory2d", None).unwrap(), 0.1);
+        let n = rollout(&mut noisy, 20);
+        assert_ne!(n, clean);
+        // Same seed, same noise.
+        let mut again = ActionNoiseEnv::new(make("trajectory2d", None).unwrap(), 0.1);
+        assert_eq!(rollout(&mut again, 20), n);
+    }
+
+    #[test]
+    fn noise_has_the_asked_spread_and_stays_in_the_action_box() {
+        let a = [0.0f32, 0.95];
+        let mut out = [0.0f32; 2];
+        let (mut s, mut s2, mut max) = (0.0f64, 0.0f64, f32::MIN);
+        let n = 20_000;
+        for t in 0..n {
+            perturb(&a, 0.1, 7, t, &mut out);
+            s += f64::from(out[0]);
+            s2 += f64::from(out[0]).powi(2);
+            max = max.max(out[1]);
+        }
+        let mean = s / n as f64;
+        let sd = (s2 / n as f64 - mean * mean).sqrt();
+        assert!(mean.abs() < 0.005 && (sd - 0.1).abs() < 0.005, "{mean} {sd}");
+        assert_eq!(max, 1.0);
+    }
+}
