@@ -35,6 +35,7 @@ fn chart(
     curves: &[(String, Curve)],
     marks: &[(f64, f64, String)],
     x_fmt: &dyn Fn(&f64) -> String,
+    x_labels: usize,
 ) -> Result<()> {
     register_font()?;
     let pts = curves
@@ -65,6 +66,7 @@ fn chart(
             .x_desc(x_desc)
             .y_desc(y_desc)
             .x_label_formatter(x_fmt)
+            .x_labels(x_labels)
             .label_style(("sans-serif", 15))
             .draw()
             .map_err(err)?;
@@ -171,6 +173,7 @@ pub fn fig5(dir: &Path, env: Option<&str>, out: &Path, ui: &Ui) -> Result<()> {
         &curves,
         &[],
         &|x| format!("{:.1}M", x / 1e6),
+        10,
     )?;
     ui.info(format!("wrote {}", out.display()));
     Ok(())
@@ -225,7 +228,7 @@ pub fn fig6(dir: &Path, out: &Path, ui: &Ui) -> Result<()> {
     chart(
         out,
         &format!(
-            "Accuracy of Q^c on unseen expert data against labeled fraction ({})",
+            "Balanced accuracy of Q^c on the expert data without labels ({})",
             spec.name
         ),
         "labeled fraction of the demonstrations",
@@ -233,6 +236,8 @@ pub fn fig6(dir: &Path, out: &Path, ui: &Ui) -> Result<()> {
         &curves,
         &marks,
         &|x| format!("{}%", (10f64.powf(*x) * 1000.0).round() / 1000.0),
+        // On the log axis from 0.1% to 100%: one label per decade.
+        4,
     )?;
     crate::ui::stdout(&table)?;
     ui.info(format!("wrote {}", out.display()));
