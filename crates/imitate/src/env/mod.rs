@@ -105,6 +105,34 @@ pub trait Env: Send {
     }
 }
 
+/// The [`Env`] methods a wrapper (a struct with an `inner: Box<dyn Env>`)
+/// passes through unchanged: the spec, the running episode's queries and the
+/// error channel, so no wrapper can forget one (a lost `take_error` would
+/// hide a Python env's exception).
+macro_rules! forward_env_queries {
+    () => {
+        fn spec(&self) -> &$crate::env::EnvSpec {
+            self.inner.spec()
+        }
+        fn mode(&self) -> usize {
+            self.inner.mode()
+        }
+        fn position(&self) -> Option<[f32; 2]> {
+            self.inner.position()
+        }
+        fn goal_distance(&self) -> Option<f64> {
+            self.inner.goal_distance()
+        }
+        fn dt(&self) -> Option<f64> {
+            self.inner.dt()
+        }
+        fn take_error(&mut self) -> Option<$crate::Error> {
+            self.inner.take_error()
+        }
+    };
+}
+pub(crate) use forward_env_queries;
+
 /// Reads a field of a saved env state, naming the env on failure.
 pub fn state_field<T: serde::de::DeserializeOwned>(
     env: &str,

@@ -11,7 +11,7 @@
 //! episode's reset seed and `t` alone, so a saved state is just `(seed, t)`
 //! and a resumed training continues bit for bit.
 
-use super::super::env::{Env, EnvSpec, StepResult};
+use crate::env::{Env, StepResult};
 use crate::error::Result;
 use crate::rng::{child_seed, normal, seeded};
 
@@ -49,9 +49,7 @@ fn perturb(action: &[f32], std: f32, seed: u64, t: u64, out: &mut [f32]) {
 }
 
 impl Env for ActionNoiseEnv {
-    fn spec(&self) -> &EnvSpec {
-        self.inner.spec()
-    }
+    crate::env::forward_env_queries!();
     fn reset(&mut self, seed: u64, mode: Option<usize>, obs: &mut [f32]) -> usize {
         self.seed = seed;
         self.t = 0;
@@ -61,21 +59,6 @@ impl Env for ActionNoiseEnv {
         perturb(action, self.std, self.seed, self.t, &mut self.noisy);
         self.t += 1;
         self.inner.step(&self.noisy, obs)
-    }
-    fn mode(&self) -> usize {
-        self.inner.mode()
-    }
-    fn position(&self) -> Option<[f32; 2]> {
-        self.inner.position()
-    }
-    fn goal_distance(&self) -> Option<f64> {
-        self.inner.goal_distance()
-    }
-    fn dt(&self) -> Option<f64> {
-        self.inner.dt()
-    }
-    fn take_error(&mut self) -> Option<crate::Error> {
-        self.inner.take_error()
     }
     fn state(&self) -> Option<serde_json::Value> {
         Some(serde_json::json!({
@@ -122,6 +105,48 @@ mod tests {
         // Same seed, same noise.
         let mut again = ActionNoiseEnv::new(make("trajectory2d", None).unwrap(), 0.1);
         assert_eq!(rollout(&mut again, 20), n);
+    }
+
+    /// An env whose step failed (as a Python env's can).
+    struct Failed(crate::env::EnvSpec, Option<crate::Error>);
+
+    impl Env for Failed {
+        fn spec(&self) -> &crate::env::EnvSpec {
+            &self.0
+        }
+        fn reset(&mut self, _: u64, _: Option<usize>, _: &mut [f32]) -> usize {
+            0
+        }
+        fn step(&mut self, _: &[f32], _: &mut [f32]) -> StepResult {
+            StepResult::default()
+        }
+        fn mode(&self) -> usize {
+            0
+        }
+        fn take_error(&mut self) -> Option<crate::Error> {
+            self.1.take()
+        }
+    }
+
+    #[test]
+    fn wrappers_pass_the_inner_envs_error_on() {
+        use super::super::normalize::{NormalizedEnv, ObsNormalizer};
+        use std::sync::{Arc, Mutex};
+        let failed = || {
+            let spec = make("trajectory2d", None).unwrap().spec().clone();
+            let why = "the step raised".to_string();
+            let e = crate::Error::Env { env: spec.id.clone(), why };
+            Box::new(Failed(spec, Some(e)))
+        };
+        let stats = Arc::new(Mutex::new(ObsNormalizer::new(failed().0.obs_dim, 10.0)));
+        let wrapped: [Box<dyn Env>; 2] = [
+            Box::new(ActionNoiseEnv::new(failed(), 0.1)),
+            Box::new(NormalizedEnv::new(failed(), stats, true)),
+        ];
+        for mut w in wrapped {
+            assert!(w.take_error().is_some());
+            assert!(w.take_error().is_none());
+        }
     }
 
     #[test]

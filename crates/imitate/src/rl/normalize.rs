@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::{Env, EnvSpec, StepResult};
+use crate::env::{Env, StepResult};
 
 /// Mean and variance of every observation dimension.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -90,9 +90,7 @@ impl NormalizedEnv {
 }
 
 impl Env for NormalizedEnv {
-    fn spec(&self) -> &EnvSpec {
-        self.inner.spec()
-    }
+    crate::env::forward_env_queries!();
     fn reset(&mut self, seed: u64, mode: Option<usize>, obs: &mut [f32]) -> usize {
         let m = self.inner.reset(seed, mode, obs);
         self.filter(obs);
@@ -102,18 +100,6 @@ impl Env for NormalizedEnv {
         let r = self.inner.step(action, obs);
         self.filter(obs);
         r
-    }
-    fn mode(&self) -> usize {
-        self.inner.mode()
-    }
-    fn position(&self) -> Option<[f32; 2]> {
-        self.inner.position()
-    }
-    fn goal_distance(&self) -> Option<f64> {
-        self.inner.goal_distance()
-    }
-    fn dt(&self) -> Option<f64> {
-        self.inner.dt()
     }
     /// The inner env's state; the shared statistics are saved by their owner.
     fn state(&self) -> Option<serde_json::Value> {
