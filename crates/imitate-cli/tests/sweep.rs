@@ -218,6 +218,15 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
         "{log}"
     );
     assert!(std::fs::metadata(d.join("fig6.png")).unwrap().len() > 10_000);
+    // The same table beside the figure, linking it; not overwritten unasked.
+    let md = std::fs::read_to_string(d.join("fig6.md")).unwrap();
+    assert!(md.contains("| ess-infogail | 5% | 1 |") && md.contains("](fig6.png)"), "{md}");
+    let (ok, log) = imitate(d, &["report", "--fig6", "f", "--out", "other.png"]);
+    assert!(ok, "{log}");
+    std::fs::write(d.join("mine.md"), "notes").unwrap();
+    let (ok, log) = imitate(d, &["report", "--fig6", "f", "--out", "mine.png"]);
+    assert!(!ok && log.contains("mine.md"), "{log}");
+    assert_eq!(std::fs::read_to_string(d.join("mine.md")).unwrap(), "notes");
     // Fig. 5 needs the base variant; this sweep has none: a clear error.
     let (ok, log) = imitate(d, &["report", "--fig5", "f", "--out", "fig5.png"]);
     assert!(

@@ -357,7 +357,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         return super::figures::fig5(dir, a.env.as_deref(), out, ui);
     }
     if let (Some(dir), Some(out)) = (&a.fig6, out) {
-        return super::figures::fig6(dir, out, ui);
+        let md = out.with_extension("md");
+        imitate::experiment::ensure_free(&md, a.force)?;
+        return super::figures::fig6(dir, out, &md, ui);
     }
     let mut by: BTreeMap<(String, String), Vec<TrainSummary>> = BTreeMap::new();
     let mut skipped = Vec::new();
