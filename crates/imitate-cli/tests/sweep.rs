@@ -220,7 +220,10 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
     assert!(std::fs::metadata(d.join("fig6.png")).unwrap().len() > 10_000);
     // The same table beside the figure, linking it; not overwritten unasked.
     let md = std::fs::read_to_string(d.join("fig6.md")).unwrap();
-    assert!(md.contains("| ess-infogail | 5% | 1 |") && md.contains("](fig6.png)"), "{md}");
+    assert!(
+        md.contains("| ess-infogail | 5% | 1 |") && md.contains("](fig6.png)"),
+        "{md}"
+    );
     let (ok, log) = imitate(d, &["report", "--fig6", "f", "--out", "other.png"]);
     assert!(ok, "{log}");
     std::fs::write(d.join("mine.md"), "notes").unwrap();

@@ -116,9 +116,18 @@ fn labels_let_ess_infogail_separate_modes_that_gail_does_not() {
     for s in &ess_runs {
         // Every mode of the pool is measured (the held-back split alone holds
         // none of the largest mode), and the figure is their mean.
-        let per_mode = s.qc_accuracy_per_mode.as_ref().unwrap();
+        let per_mode: Vec<f64> = s
+            .qc_accuracy_per_mode
+            .as_ref()
+            .unwrap()
+            .iter()
+            .map(|a| a.unwrap())
+            .collect();
         assert_eq!(per_mode.len(), d.num_modes);
-        assert!(per_mode.iter().all(|a| (0.0..=1.0).contains(a)), "{per_mode:?}");
+        assert!(
+            per_mode.iter().all(|a| (0.0..=1.0).contains(a)),
+            "{per_mode:?}"
+        );
         let mean = per_mode.iter().sum::<f64>() / per_mode.len() as f64;
         assert!((mean - s.qc_expert_accuracy.unwrap()).abs() < 1e-12);
     }

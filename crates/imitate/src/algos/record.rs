@@ -202,9 +202,9 @@ pub struct TrainSummary {
     /// labeled rows are left out; the unlabeled ones reached `Q^c` without
     /// their modes only. `None` for methods without an unconditional `Q^c`.
     pub qc_expert_accuracy: Option<f64>,
-    /// `Q^c`'s accuracy on each mode's rows of that pool (NaN for a mode
+    /// `Q^c`'s accuracy on each mode's rows of that pool (`null` for a mode
     /// without rows).
-    pub qc_accuracy_per_mode: Option<Vec<f64>>,
+    pub qc_accuracy_per_mode: Option<Vec<Option<f64>>>,
     /// Final evaluation.
     pub eval: Option<EvalResult>,
 }
@@ -220,5 +220,28 @@ impl TrainSummary {
             expert_ent: classifier.map_or(f64::NAN, |c| crate::metrics::ent(&c.heldout_confusion)),
             ..Default::default()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_summary_with_unmeasured_figures_reads_back() {
+        // NaN is written as `null` and a mode without expert rows has no Q^c
+        // accuracy: both must read back, or a report could not parse the run.
+        let s = TrainSummary {
+            algo: "ess-infogail".into(),
+            qc_expert_accuracy: Some(0.75),
+            qc_accuracy_per_mode: Some(vec![Some(0.5), None, Some(1.0)]),
+            wall_s: f64::NAN,
+            ..Default::default()
+        };
+        let json = serde_json::to_string(&s).unwrap();
+        assert!(json.contains("[0.5,null,1.0]"), "{json}");
+        let back: TrainSummary = serde_json::from_str(&json).unwrap();
+        assert_eq!(back.qc_accuracy_per_mode, s.qc_accuracy_per_mode);
+        assert!(back.wall_s.is_nan());
     }
 }

@@ -229,7 +229,7 @@ pub fn train_from(
 
 /// See [`TrainSummary::qc_expert_accuracy`]: `(balanced accuracy, accuracy
 /// per mode)`.
-pub fn qc_expert_accuracy(learner: &Learner, demos: &DemoSet) -> Option<(f64, Vec<f64>)> {
+pub fn qc_expert_accuracy(learner: &Learner, demos: &DemoSet) -> Option<(f64, Vec<Option<f64>>)> {
     use crate::data::Split;
     let disc = learner.disc.as_ref()?;
     let d = &demos.data;
@@ -259,11 +259,11 @@ pub fn qc_expert_accuracy(learner: &Learner, demos: &DemoSet) -> Option<(f64, Ve
             t.1 += 1;
         }
     }
-    let per_mode: Vec<f64> = tally
+    let per_mode: Vec<Option<f64>> = tally
         .iter()
-        .map(|&(h, n)| if n == 0 { f64::NAN } else { h as f64 / n as f64 })
+        .map(|&(h, n)| (n > 0).then(|| h as f64 / n as f64))
         .collect();
-    let present: Vec<f64> = per_mode.iter().copied().filter(|a| !a.is_nan()).collect();
+    let present: Vec<f64> = per_mode.iter().flatten().copied().collect();
     let balanced = present.iter().sum::<f64>() / present.len() as f64;
     Some((balanced, per_mode))
 }

@@ -135,7 +135,10 @@ mod tests {
         let failed = || {
             let spec = make("trajectory2d", None).unwrap().spec().clone();
             let why = "the step raised".to_string();
-            let e = crate::Error::Env { env: spec.id.clone(), why };
+            let e = crate::Error::Env {
+                env: spec.id.clone(),
+                why,
+            };
             Box::new(Failed(spec, Some(e)))
         };
         let stats = Arc::new(Mutex::new(ObsNormalizer::new(failed().0.obs_dim, 10.0)));
@@ -163,7 +166,10 @@ mod tests {
         }
         let mean = s / n as f64;
         let sd = (s2 / n as f64 - mean * mean).sqrt();
-        assert!(mean.abs() < 0.005 && (sd - 0.1).abs() < 0.005, "{mean} {sd}");
+        assert!(
+            mean.abs() < 0.005 && (sd - 0.1).abs() < 0.005,
+            "{mean} {sd}"
+        );
         assert_eq!(max, 1.0);
     }
 }
