@@ -272,4 +272,10 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
             && row("100 · ess-infogail").contains("| 0.587 |"),
         "{t2}"
     );
+    // The normalised task reward is measured for every row group.
+    for l in ["20 · infogail", "100 · ess-infogail"] {
+        let r = row(l);
+        let normalised = r.split('|').nth(10).unwrap_or_default().trim().to_string();
+        assert!(normalised.parse::<f64>().is_ok(), "{l}: {r}");
+    }
 }

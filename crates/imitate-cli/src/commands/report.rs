@@ -180,6 +180,17 @@ fn table23(a: &Args, dir: &std::path::Path, which: usize, ui: &Ui) -> Result<()>
     keys.sort_by(f64::total_cmp);
     keys.dedup();
     for k in keys {
+        // Each row's env differs in Table 3 (K targets, their own experts):
+        // the normalisation's ends are measured per row group.
+        let refs = match cells.iter().find(|c| key(c) == Some(k) && c.is_done()) {
+            Some(c) => {
+                let cfg = imitate::algos::TrainConfig::from_run(
+                    &imitate::experiment::RunDir::open(&c.dir)?,
+                )?;
+                references(c, &cfg, &format!("{what} {k}"), ui)?
+            }
+            None => None,
+        };
         for m in &spec.methods {
             let of: Vec<&Cell> = cells
                 .iter()
@@ -206,7 +217,12 @@ fn table23(a: &Args, dir: &std::path::Path, which: usize, ui: &Ui) -> Result<()>
             };
             let known = matches!(m.as_str(), "infogail" | "ess-infogail");
             let pp = pp.filter(|_| known).unwrap_or((None, None));
-            md.push_str(&paper_row(&format!("{k} · {m}"), &of, Some(pp), None)?);
+            md.push_str(&paper_row(
+                &format!("{k} · {m}"),
+                &of,
+                Some(pp),
+                refs.as_ref(),
+            )?);
         }
     }
     emit(a, &md, ui)
@@ -238,20 +254,38 @@ fn env_head(
             cfg.eval.repeats,
             cfg.eval.steps_per_code
         ));
-        let mut e = imitate::env::factory(&cfg.env, &cfg.env_params)?()?;
-        match imitate::metrics::References::measure(e.as_mut(), d.experts.as_deref(), 10, 7) {
-            Ok(r) => {
-                head.push_str(&format!(
-                    "Normalised task reward: 0 is a uniform random policy (task reward {:.2}), 1 the experts of the demonstrations ({:.2}).\n\n",
-                    r.random.iter().sum::<f64>() / r.random.len() as f64,
-                    r.expert.iter().sum::<f64>() / r.expert.len() as f64
-                ));
-                refs = Some(r);
-            }
-            Err(e) => ui.info(format!("{env}: no normalised task reward ({e})")),
+        refs = references(c, &cfg, env, ui)?;
+        if let Some(r) = &refs {
+            head.push_str(&format!(
+                "Normalised task reward: 0 is a uniform random policy (task reward {:.2}), 1 the experts of the demonstrations ({:.2}).\n\n",
+                r.random.iter().sum::<f64>() / r.random.len() as f64,
+                r.expert.iter().sum::<f64>() / r.expert.len() as f64
+            ));
         }
     }
     Ok((head, refs))
+}
+
+/// The ends of the normalised task reward for a finished cell's env and
+/// experts, rolled out now (10 episodes per mode); `None`, said, where they
+/// cannot be measured (no experts).
+fn references(
+    c: &Cell,
+    cfg: &imitate::algos::TrainConfig,
+    what: &str,
+    ui: &Ui,
+) -> Result<Option<imitate::metrics::References>> {
+    let mut e = imitate::env::factory(&cfg.env, &cfg.env_params)?()?;
+    let experts = c.demo_params.experts.as_deref();
+    Ok(
+        match imitate::metrics::References::measure(e.as_mut(), experts, 10, 7) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                ui.info(format!("{what}: no normalised task reward ({e})"));
+                None
+            }
+        },
+    )
 }
 
 /// Every variant of a sweep beside the others (no paper column): per env, a
