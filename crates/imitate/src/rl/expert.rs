@@ -64,6 +64,8 @@ pub struct ExpertConfig {
     /// training, after the policy's own sampling, then clipped to ±1 (see
     /// [`super::action_noise`]): set it to the demonstrations' noise
     /// ([`EXPERT_NOISE`]) so the expert does not fall under it. 0: none.
+    /// (With PPO on Walker2d forward it did not help: the README's expert
+    /// section has the figures.)
     pub action_noise: f32,
 }
 
