@@ -13,7 +13,7 @@
 
 use crate::env::{Env, StepResult};
 use crate::error::Result;
-use crate::rng::{child_seed, normal, seeded};
+use crate::rng::{child_seed, seeded};
 
 /// An env whose actions get `N(0, std²)` noise added, then clipped to ±1.
 pub struct ActionNoiseEnv {
@@ -44,7 +44,7 @@ impl ActionNoiseEnv {
 fn perturb(action: &[f32], std: f32, seed: u64, t: u64, out: &mut [f32]) {
     let mut rng = seeded(child_seed(seed ^ 0x6E6F_6973_6521, t));
     for (o, &a) in out.iter_mut().zip(action) {
-        *o = (a + std * normal(&mut rng)).clamp(-1.0, 1.0);
+        *o = super::expert::demo_noise(a, std, &mut rng);
     }
 }
 

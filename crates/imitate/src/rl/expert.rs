@@ -225,7 +225,7 @@ pub fn evaluate_policy_noisy(
                 // [1, obs] -> [1, act], then the demonstrations' noise
                 let mean = policy.net.forward(&x, 1, &mut cache);
                 for (a, m) in a.iter_mut().zip(mean) {
-                    *a = (crate::nn::fast_tanh(*m) + noise * normal(&mut rng)).clamp(-1.0, 1.0);
+                    *a = demo_noise(crate::nn::fast_tanh(*m), noise, &mut rng);
                 }
             } else {
                 policy.act(&x, 1, true, &mut rng, &mut u, &mut a, &mut lp);
@@ -687,9 +687,16 @@ impl Expert for PolicyExpert {
         // [1, obs] -> [1, act]
         let mean = p.net.forward(&self.input, 1, &mut self.cache);
         for (a, m) in action.iter_mut().zip(mean) {
-            *a = (crate::nn::fast_tanh(*m) + self.noise_std * normal(rng)).clamp(-1.0, 1.0);
+            *a = demo_noise(crate::nn::fast_tanh(*m), self.noise_std, rng);
         }
     }
+}
+
+/// `clip(a + std · z, ±1)` with `z` standard normal from `rng`: how a
+/// demonstration perturbs an expert's action value, and how
+/// [`super::action_noise`] perturbs one in training to match it.
+pub fn demo_noise(a: f32, std: f32, rng: &mut Rng) -> f32 {
+    (a + std * normal(rng)).clamp(-1.0, 1.0)
 }
 
 /// Standard deviation of the noise stored experts act with in demonstrations
