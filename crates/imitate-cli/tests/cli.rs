@@ -71,6 +71,12 @@ fn demos_train_eval_round_trip() {
     let lens: Vec<f64> = serde_json::from_value(eval["episode_len_per_mode"].clone()).unwrap();
     assert_eq!(lens.len(), 4);
     assert!(lens.iter().all(|&l| l > 0.0), "{lens:?}");
+    let full: Vec<f64> = serde_json::from_value(eval["survival_per_mode"].clone()).unwrap();
+    assert_eq!(
+        full,
+        vec![1.0; 4],
+        "every 2D episode runs to its time limit"
+    );
     let saved: Vec<Vec<f64>> = serde_json::from_value(eval["counts"].clone()).unwrap();
     assert_eq!(counts, saved);
     // The normalised task reward per mode: 0 a random policy, 1 the experts.

@@ -49,13 +49,15 @@ pub fn report_classifier(c: &imitate::metrics::BehaviourClassifier, secs: f64, u
     ));
 }
 
-/// Per-mode task reward and episode length of an evaluation, rounded, for messages.
+/// Per-mode task reward, episode length and share of full-length episodes of
+/// an evaluation, rounded, for messages.
 pub fn per_mode(e: &imitate::metrics::EvalResult) -> String {
     let r = |v: &[f64], d: f64| v.iter().map(|x| (x * d).round() / d).collect::<Vec<_>>();
     format!(
-        "per mode: task reward {:?}, episode length {:?}",
+        "per mode: task reward {:?}, episode length {:?}, full-length episodes {:?}",
         r(&e.task_reward_per_mode, 100.0),
-        r(&e.episode_len_per_mode, 10.0)
+        r(&e.episode_len_per_mode, 10.0),
+        r(&e.survival_per_mode, 100.0)
     )
 }
 

@@ -81,6 +81,10 @@ pub struct EvalResult {
     /// end early (a fall) can still score well on NMI, so look at this too.
     #[serde(default)]
     pub episode_len_per_mode: Vec<f64>,
+    /// Per-mode fraction of the finished episodes that ran to the env's time
+    /// limit (`max_steps`) instead of ending in a terminal state (a fall).
+    #[serde(default)]
+    pub survival_per_mode: Vec<f64>,
     /// `counts[j][y]`: steps of code `j` classified as mode `y`.
     pub counts: Vec<Vec<f64>>,
 }
@@ -238,6 +242,9 @@ pub fn evaluate(
         }
     };
     let episode_len_per_mode: Vec<f64> = lengths.iter().map(mean_or_nan).collect();
+    let survival_per_mode: Vec<f64> = (lengths.iter())
+        .map(|l| full_length_share(l, spec.max_steps))
+        .collect();
     let per_mode: Vec<f64> = returns.iter().map(mean_or_nan).collect();
     let mean = |f: fn(&[Vec<f64>]) -> f64| {
         per_repeat.iter().map(|c| f(c)).sum::<f64>() / per_repeat.len() as f64
@@ -252,8 +259,19 @@ pub fn evaluate(
         task_reward: per_mode.iter().sum::<f64>() / k as f64,
         task_reward_per_mode: per_mode,
         episode_len_per_mode,
+        survival_per_mode,
         counts,
     })
+}
+
+/// The share of episodes of lengths `lens` that ran to the time limit
+/// `max_steps` (NaN without episodes). An episode ends earlier only in a
+/// terminal state, so this is the share that did not fall.
+pub fn full_length_share(lens: &[f64], max_steps: usize) -> f64 {
+    if lens.is_empty() {
+        return f64::NAN;
+    }
+    lens.iter().filter(|&&n| n >= max_steps as f64).count() as f64 / lens.len() as f64
 }
 
 /// Chooses an action: `(obs, mode, rng, action)`.
@@ -355,6 +373,14 @@ impl References {
 #[cfg(test)]
 mod reference_tests {
     use super::*;
+
+    #[test]
+    fn full_length_share_counts_episodes_at_the_time_limit() {
+        assert_eq!(full_length_share(&[1000.0, 999.0, 6.0, 1000.0], 1000), 0.5);
+        assert_eq!(full_length_share(&[50.0; 3], 50), 1.0);
+        assert_eq!(full_length_share(&[49.0], 50), 0.0);
+        assert!(full_length_share(&[], 50).is_nan());
+    }
 
     #[test]
     fn the_scripted_expert_beats_a_random_policy_on_every_mode() {
