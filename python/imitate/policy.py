@@ -75,6 +75,9 @@ def _torch_module(torch, info: dict, sd: dict[str, np.ndarray]):
             self.squash = info["squash"]
 
         def forward(self, obs, code=None):
+            if hasattr(self, "input_mean"):
+                # The run's fixed observation standardisation (``obs_norm``).
+                obs = ((obs - self.input_mean) * self.input_inv_std).clamp(-self.clip, self.clip)
             parts = [obs]
             if self.num_codes:
                 if code is None:
@@ -93,4 +96,8 @@ def _torch_module(torch, info: dict, sd: dict[str, np.ndarray]):
             lin.weight.copy_(torch.from_numpy(sd[f"policy.{i}.weight"].T.copy()))
             lin.bias.copy_(torch.from_numpy(sd[f"policy.{i}.bias"]))
     m.register_buffer("log_std", torch.from_numpy(sd["policy.log_std"]))
+    if "policy.input_norm.mean" in sd:
+        m.register_buffer("input_mean", torch.from_numpy(sd["policy.input_norm.mean"]))
+        m.register_buffer("input_inv_std", torch.from_numpy(sd["policy.input_norm.inv_std"]))
+        m.clip = float(info["input_norm_clip"])
     return m.eval()

@@ -107,6 +107,7 @@ impl PolicyCore {
             "activation": p.activation,
             "squash": p.squash,
             "prior": lat.probs(),
+            "input_norm_clip": imitate::nn::InputNorm::CLIP,
         })
         .to_string()
     }

@@ -61,10 +61,12 @@ def test_the_2d_task_through_python_equals_the_cli_with_the_same_seed(tmp_path, 
     assert (run.dir / "config.toml").read_text() == (tmp_path / "cli" / "config.toml").read_text()
 
 
-def test_to_torch_gives_the_policys_outputs(tmp_path):
+@pytest.mark.parametrize("obs_norm", [False, True])
+def test_to_torch_gives_the_policys_outputs(tmp_path, obs_norm):
     torch = pytest.importorskip("torch", reason="torch is not installed (optional: pip install 'imitate[torch]')")
-    run = imitate.train("infogail", "trajectory2d", config=TINY, env_steps=960,
-                        out=tmp_path / "run", progress=False)
+    run = imitate.train("infogail", "trajectory2d", config={**TINY, "obs_norm": obs_norm},
+                        env_steps=960, out=tmp_path / "run", progress=False)
+    assert ("policy.input_norm.mean" in run.policy().state_dict()) == obs_norm
     policy = run.policy()
     module = policy.to_torch()
     rng = np.random.default_rng(0)

@@ -158,10 +158,38 @@ fn gail_discriminator_learns_and_policy_moves_toward_the_experts() {
 
 #[test]
 fn checkpoints_restore_the_same_policy() {
+    checkpoint_round_trip(false);
+}
+
+/// With `obs_norm` the networks standardise the observation columns with the
+/// demonstrations' statistics, and a checkpoint carries them.
+#[test]
+fn checkpoints_restore_the_observation_standardisation() {
+    checkpoint_round_trip(true);
+}
+
+fn checkpoint_round_trip(obs_norm: bool) {
     let d = demos();
     let mut cfg = tiny("ess-infogail", 3);
     cfg.total_env_steps = 2000;
+    cfg.set("obs_norm", obs_norm).unwrap();
     let (_, learner) = train(&cfg, &make_env, &d, None, None, &mut |_| Ok(())).unwrap();
+    let norm = learner.ppo.policy.net.input_norm().cloned();
+    assert_eq!(norm.is_some(), obs_norm);
+    if let Some(n) = &norm {
+        // The obs columns only (10 of the policy's 10 + K + ε inputs), with
+        // the training rows' mean (the held-back split left out).
+        let t = &d.data;
+        assert_eq!(n.mean.len(), t.obs_dim);
+        let (sum, rows) = (t.obs.chunks_exact(t.obs_dim).zip(&t.split))
+            .filter(|(_, &s)| s != imitate::data::Split::HeldBack as u8)
+            .fold((0.0f64, 0usize), |(a, n), (r, _)| {
+                (a + f64::from(r[0]), n + 1)
+            });
+        assert!((f64::from(n.mean[0]) - sum / rows as f64).abs() < 1e-4);
+        assert_eq!(learner.ppo.value.input_norm(), Some(n));
+        assert_eq!(learner.disc.as_ref().unwrap().body.input_norm(), Some(n));
+    }
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("c.safetensors");
     learner.to_store(&cfg).unwrap().save(&p).unwrap();
@@ -169,6 +197,7 @@ fn checkpoints_restore_the_same_policy() {
     back.load(&imitate::nn::TensorStore::load(&p).unwrap())
         .unwrap();
     assert_eq!(back.ppo.policy.net.params, learner.ppo.policy.net.params);
+    assert_eq!(back.ppo.policy.net.input_norm().cloned(), norm);
     assert_eq!(back.latent.theta, learner.latent.theta);
     let mut clf = classifier(&d);
     let mut a = learner;

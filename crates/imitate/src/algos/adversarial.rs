@@ -16,6 +16,7 @@ use super::disc_step::{draw_rows, gather_rows, DiscOpt, DiscStep, PenaltyPass};
 use super::discriminator::{Backward, SplitPass};
 use super::expert_data::{pairs, ExpertData};
 use super::learner::Learner;
+use super::losses::add_absorbing_value;
 use super::method::RowHeads;
 use super::prior::PriorTrainer;
 use super::record::{DiscStats, IterRecord, PhaseTimes};
@@ -64,6 +65,9 @@ impl AdversarialTrainer {
         let mut rng = seeded(cfg.seed);
         let mut learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
         learner.ppo.threads = cfg.threads.max(1);
+        if cfg.obs_norm {
+            learner.set_obs_norm(demos)?;
+        }
         let method = learner.method.as_ref().expect("an adversarial method");
         let parts = method.parts();
         let ex = ExpertData::new(demos, &parts, &cfg.algo, spec.num_modes)?;
@@ -228,8 +232,11 @@ impl AdversarialTrainer {
         DiscPhase { stats, pbar }
     }
 
-    /// Fills `ro.rewards` from the discriminator heads (Algorithm 1, the reward of line 7).
-    fn compute_rewards(&mut self, pi_x: &[f32], codes: &[usize]) {
+    /// Fills `ro.rewards` from the discriminator heads (Algorithm 1, the
+    /// reward of line 7), then adds the absorbing state's value to terminal
+    /// rows (`TrainConfig::absorbing`); returns the mean per-step reward
+    /// before that.
+    fn compute_rewards(&mut self, pi_x: &[f32], codes: &[usize]) -> f32 {
         let disc = self.learner.disc.as_ref().expect("adversarial learner");
         let method = self.learner.method.as_ref().expect("adversarial learner");
         let ro = &mut self.ro;
@@ -255,6 +262,14 @@ impl AdversarialTrainer {
                 env_reward: ro.env_reward[r],
             });
         }
+        let mean = ro.rewards.iter().sum::<f32>() / rows.max(1) as f32;
+        add_absorbing_value(
+            self.cfg.absorbing,
+            &mut ro.rewards,
+            &ro.terminated,
+            self.cfg.ppo.gamma,
+        );
+        mean
     }
 }
 
@@ -306,7 +321,7 @@ impl Trainer for AdversarialTrainer {
                 )?;
             }
         }
-        self.compute_rewards(&pi_x, &codes);
+        let reward_mean = self.compute_rewards(&pi_x, &codes);
         ensure_finite("reward", it, "a policy reward", &self.ro.rewards)?;
         let t2 = Instant::now();
         let l = &mut self.learner;
@@ -329,7 +344,7 @@ impl Trainer for AdversarialTrainer {
         let mut rec = IterRecord {
             iteration: it,
             env_steps: (it + 1) * n,
-            reward_mean: self.ro.rewards.iter().sum::<f32>() / n as f32,
+            reward_mean,
             rollout_eval_reward: self.ro.eval_reward.iter().sum::<f32>() / n as f32,
             disc: phase.stats,
             ppo,

@@ -98,7 +98,10 @@ impl BcTrainer {
     pub fn new(cfg: &TrainConfig, bc: BcConfig, demos: &DemoSet, spec: &EnvSpec) -> Result<Self> {
         let rows = Self::rows(&bc, &cfg.algo, demos, spec.num_modes)?;
         let mut rng = seeded(cfg.seed);
-        let learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
+        let mut learner = Learner::new(cfg, spec.obs_dim, spec.act_dim, spec.num_modes, &mut rng)?;
+        if cfg.obs_norm {
+            learner.set_obs_norm(demos)?;
+        }
         let target = rows
             .actions
             .iter()

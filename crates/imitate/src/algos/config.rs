@@ -147,6 +147,16 @@ pub struct TrainConfig {
     /// into `RUN_DIR/demos.npz`); `--resume` reads it again.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub demos: Option<std::path::PathBuf>,
+    /// Standardise the observation columns of the policy's, the value's and
+    /// the discriminator's input with the demonstrations' fixed mean and std
+    /// (saved with the weights). Why: MuJoCo states mix angles, positions and
+    /// velocities on scales 100× apart; off keeps the paper's raw inputs.
+    #[serde(default)]
+    pub obs_norm: bool,
+    /// What a terminal step (a fall) is worth to the policy, beyond its own
+    /// reward (see [`super::losses::Absorbing`]; `zero`: the paper's).
+    #[serde(default)]
+    pub absorbing: super::losses::Absorbing,
     /// The method's settings: the fields of its config struct (see its module).
     pub method: Table,
     /// PPO settings.
@@ -178,6 +188,8 @@ impl TrainConfig {
             checkpoint_every: 0,
             resume_every: 10,
             demos: None,
+            obs_norm: false,
+            absorbing: Default::default(),
             method: (super::entry(algo)?.defaults)(),
             ppo: PpoConfig::default(),
             eval: EvalConfig::default(),

@@ -211,6 +211,17 @@ impl DiscStep<'_> {
             "gradient_penalty: called twice in one update"
         );
         noisy_copy(&self.x[b * w..2 * b * w], c.gp_sigma, self.rng, self.aux_x);
+        if let Some(norm) = self.disc.body.input_norm() {
+            // δ in standardised units: the penalty is on the gradient the
+            // body sees, not on the raw one (inv_std up to 1e3 would make a
+            // still column dominate it).
+            let src = &self.x[b * w..2 * b * w];
+            for (o, x) in self.aux_x.chunks_exact_mut(w).zip(src.chunks_exact(w)) {
+                for ((o, x), s) in o.iter_mut().zip(x).zip(&norm.inv_std) {
+                    *o = x + (*o - x) / s;
+                }
+            }
+        }
         let gp = &mut *self.gp;
         gp.pass.forward(self.disc, self.aux_x, b, self.threads);
         let s2 = c.gp_sigma * c.gp_sigma;

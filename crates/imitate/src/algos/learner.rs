@@ -73,6 +73,27 @@ impl Learner {
         }
     }
 
+    /// The standardisation of the observation columns of the policy's, the
+    /// value's and the discriminator body's input (`TrainConfig::obs_norm`),
+    /// from the training rows of `demos` (not the held-back split); the
+    /// latent and action columns stay as they are.
+    pub fn set_obs_norm(&mut self, demos: &crate::data::DemoSet) -> Result<()> {
+        let t = &demos.data;
+        let rows: Vec<f32> = (t.obs.chunks_exact(t.obs_dim.max(1)).zip(&t.split))
+            .filter(|(_, &s)| s != crate::data::Split::HeldBack as u8)
+            .flat_map(|(r, _)| r.iter().copied())
+            .collect();
+        // A std floor of 1e-3: a column the experts never move (a target's
+        // coordinate in one mode) is centred, not divided by zero.
+        let norm = crate::nn::InputNorm::fit(&rows, t.obs_dim, t.obs_dim, 1e-3)?;
+        self.ppo.policy.net.set_input_norm(Some(norm.clone()))?;
+        self.ppo.value.set_input_norm(Some(norm.clone()))?;
+        if let Some(d) = &mut self.disc {
+            d.body.set_input_norm(Some(norm))?;
+        }
+        Ok(())
+    }
+
     /// All tensors in one store (`policy.*`, `value.*`, `disc.*`, `prior.theta`,
     /// and the method's own), with the algo and the config as metadata.
     pub fn to_store(&self, cfg: &TrainConfig) -> Result<TensorStore> {

@@ -42,6 +42,55 @@ impl RewardForm {
     }
 }
 
+/// What a terminal state (a fall) is worth to the policy. The learned reward
+/// has no sign: with InfoGAIL's `log Q^c` and Q^ε's error terms it is often
+/// negative on policy rows, and then ending the episode at once is the
+/// return-maximising policy — the "falls after 6 steps" of a walker whose
+/// codes still classify well. DAC (Kostrikov et al., 2019) treats the end
+/// as an absorbing state with a reward of its own.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Absorbing {
+    /// The paper's (and PPO's) convention: nothing after a terminal step.
+    #[default]
+    Zero,
+    /// An absorbing state whose reward, forever after, is the iteration's
+    /// low quantile ([`ABSORBING_QUANTILE`]) of the policy rows' rewards: a
+    /// fall is as bad as the least expert-like steps seen, so living is
+    /// never worse than falling whatever the reward's sign.
+    Floor,
+}
+
+/// The quantile of the rollout's rewards an [`Absorbing::Floor`] state
+/// earns (a low quantile, not the minimum: one row with `log Q^c` near its
+/// floor would set the value of every fall).
+pub const ABSORBING_QUANTILE: f64 = 0.01;
+
+/// Adds the discounted value of the absorbing state, `γ·r_abs / (1 − γ)`,
+/// to the reward of every terminal row (`rewards[r]` with `terminated[r]`),
+/// `r_abs` the [`ABSORBING_QUANTILE`] of `rewards` before the change;
+/// returns `r_abs` (0 for [`Absorbing::Zero`], which changes nothing).
+pub fn add_absorbing_value(
+    mode: Absorbing,
+    rewards: &mut [f32],
+    terminated: &[bool],
+    gamma: f32,
+) -> f32 {
+    assert_eq!(rewards.len(), terminated.len(), "absorbing: rows");
+    if mode == Absorbing::Zero || rewards.is_empty() {
+        return 0.0;
+    }
+    let mut sorted = rewards.to_vec();
+    sorted.sort_by(f32::total_cmp);
+    let i = ((sorted.len() - 1) as f64 * ABSORBING_QUANTILE).round() as usize;
+    let r_abs = sorted[i];
+    let bonus = gamma * r_abs / (1.0 - gamma);
+    for (r, _) in rewards.iter_mut().zip(terminated).filter(|(_, &t)| t) {
+        *r += bonus;
+    }
+    r_abs
+}
+
 /// Weights of the RIM loss (eq. 8 of the paper, in the authors' split form).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -144,6 +193,31 @@ pub fn rim_loss(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_floor_absorbing_state_makes_a_fall_worth_the_low_quantile_forever() {
+        // 101 rewards -1.00, -0.99, …, 0.00 (shuffled order does not matter);
+        // the 1% quantile is the second lowest, -0.99.
+        let mut r: Vec<f32> = (0..=100).rev().map(|i| -(i as f32) / 100.0).collect();
+        r.swap(0, 50);
+        let mut term = vec![false; r.len()];
+        term[3] = true;
+        let before = r.clone();
+        let abs = add_absorbing_value(Absorbing::Floor, &mut r, &term, 0.99);
+        assert_eq!(abs, -0.99);
+        let want = before[3] + 0.99 * -0.99 / (1.0 - 0.99);
+        assert!((r[3] - want).abs() < 1e-3, "{} vs {want}", r[3]);
+        for i in (0..r.len()).filter(|&i| i != 3) {
+            assert_eq!(r[i], before[i], "row {i} is not terminal");
+        }
+        // Zero: the paper's convention, nothing changes.
+        let mut z = before.clone();
+        assert_eq!(
+            add_absorbing_value(Absorbing::Zero, &mut z, &term, 0.99),
+            0.0
+        );
+        assert_eq!(z, before);
+    }
     use crate::nn::loss::tests::check;
 
     #[test]

@@ -46,7 +46,7 @@ use crate::experiment::overrides::{from_table, to_table};
 pub use config::{DiscConfig, TrainConfig};
 pub use discriminator::{DiscShape, Discriminator};
 pub use learner::Learner;
-pub use losses::{RewardForm, RimWeights};
+pub use losses::{Absorbing, RewardForm, RimWeights};
 pub use method::Method;
 pub use record::{DiscStats, IterRecord, TrainSummary};
 pub use run::{

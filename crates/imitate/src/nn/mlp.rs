@@ -94,6 +94,93 @@ pub struct Mlp {
     layers: Vec<Layer>,
     /// All weights and biases, layer after layer.
     pub params: Vec<f32>,
+    /// A fixed standardisation of the first input columns (not trained).
+    input_norm: Option<InputNorm>,
+}
+
+/// A fixed standardisation `clamp((x − mean) · inv_std, ±CLIP)` of an MLP's
+/// first `mean.len()` input columns, applied inside [`Mlp::forward`] and
+/// saved with its weights. Why inside the network: every caller (rollouts,
+/// evaluation, a Python user's inference) then feeds raw observations, and a
+/// checkpoint cannot be used with the wrong statistics.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputNorm {
+    /// `[m]` column means.
+    pub mean: Vec<f32>,
+    /// `[m]` reciprocal column standard deviations (> 0).
+    pub inv_std: Vec<f32>,
+}
+
+impl InputNorm {
+    /// Standardised values are clipped to `±CLIP`, as running normalisers do:
+    /// a state far outside the data cannot saturate the first layer.
+    pub const CLIP: f32 = 10.0;
+
+    /// The standardisation of `rows: [n, w]`'s first `m` columns: their mean
+    /// and `1 / max(std, min_std)` (a constant column is centred, not blown up).
+    pub fn fit(rows: &[f32], w: usize, m: usize, min_std: f32) -> Result<InputNorm> {
+        assert!(m <= w && w > 0, "InputNorm::fit: {m} columns of {w}");
+        let n = rows.len() / w;
+        if n == 0 {
+            return Err(Error::config("obs_norm", "no rows to take statistics from"));
+        }
+        let mut mean = vec![0.0f64; m];
+        let mut sq = vec![0.0f64; m];
+        for row in rows.chunks_exact(w) {
+            for j in 0..m {
+                let v = f64::from(row[j]);
+                mean[j] += v;
+                sq[j] += v * v;
+            }
+        }
+        let nf = n as f64;
+        let norm = InputNorm {
+            mean: mean.iter().map(|s| (s / nf) as f32).collect(),
+            inv_std: (mean.iter().zip(&sq))
+                .map(|(s, q)| {
+                    let var = (q / nf - (s / nf).powi(2)).max(0.0);
+                    (1.0 / var.sqrt().max(f64::from(min_std))) as f32
+                })
+                .collect(),
+        };
+        norm.check()?;
+        Ok(norm)
+    }
+
+    fn check(&self) -> Result<()> {
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        if self.mean.len() != self.inv_std.len()
+            || !finite(&self.mean)
+            || !finite(&self.inv_std)
+            || self.inv_std.iter().any(|&s| s <= 0.0)
+        {
+            return Err(Error::config(
+                "obs_norm",
+                "input statistics must be finite, of equal length, with inv_std > 0 (NaN in the data?)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Standardises the first columns of every row of `x: [n, w]` in place.
+    fn apply(&self, x: &mut [f32], w: usize) {
+        for row in x.chunks_exact_mut(w) {
+            for ((v, m), s) in row.iter_mut().zip(&self.mean).zip(&self.inv_std) {
+                *v = ((*v - m) * s).clamp(-Self::CLIP, Self::CLIP);
+            }
+        }
+    }
+
+    /// Chain rule through [`InputNorm::apply`]: `dx: [n, w]` w.r.t. the
+    /// standardised input `z` becomes the gradient w.r.t. the raw input
+    /// (`inv_std`, or 0 where `z` was clipped).
+    fn backward(&self, z: &[f32], dx: &mut [f32], w: usize) {
+        for (row, zr) in dx.chunks_exact_mut(w).zip(z.chunks_exact(w)) {
+            for ((d, z), s) in row.iter_mut().zip(zr).zip(&self.inv_std) {
+                *d = if z.abs() >= Self::CLIP { 0.0 } else { *d * s };
+            }
+        }
+    }
 }
 
 /// Rows that go through all layers together. Why: a layer-by-layer pass over
@@ -228,7 +315,30 @@ impl Mlp {
             config,
             layers,
             params,
+            input_norm: None,
         })
+    }
+
+    /// Sets (or with `None` removes) the fixed standardisation of the first
+    /// input columns; refuses more columns than the input has.
+    pub fn set_input_norm(&mut self, norm: Option<InputNorm>) -> Result<()> {
+        if let Some(n) = &norm {
+            n.check()?;
+            if n.mean.len() > self.input_dim() {
+                return Err(Error::Shape {
+                    what: "input standardisation".into(),
+                    expected: format!("at most {} columns", self.input_dim()),
+                    got: format!("{}", n.mean.len()),
+                });
+            }
+        }
+        self.input_norm = norm;
+        Ok(())
+    }
+
+    /// The fixed standardisation of the first input columns, if any.
+    pub fn input_norm(&self) -> Option<&InputNorm> {
+        self.input_norm.as_ref()
     }
 
     /// The config the network was built from.
@@ -281,6 +391,9 @@ impl Mlp {
         }
         resize(&mut cache.acts[0], x.len());
         cache.acts[0].copy_from_slice(x);
+        if let Some(norm) = &self.input_norm {
+            norm.apply(&mut cache.acts[0], self.input_dim());
+        }
         for (i, l) in self.layers.iter().enumerate() {
             resize(&mut cache.acts[i + 1], batch * l.fan_out);
         }
@@ -426,6 +539,9 @@ impl Mlp {
             if let Some(dx) = dx.as_deref_mut() {
                 let w = self.input_dim();
                 dx[chunk(w)].copy_from_slice(&delta[..rows * w]);
+                if let Some(norm) = &self.input_norm {
+                    norm.backward(&acts[0][chunk(w)], &mut dx[chunk(w)], w);
+                }
             }
         }
         if let (Some(i), Some(grads)) = (thin_layer, grads) {
@@ -439,9 +555,23 @@ impl Mlp {
         }
     }
 
-    /// Named tensors for serialisation: `{prefix}.{l}.weight` `[in, out]`, `{prefix}.{l}.bias`.
+    /// Named tensors for serialisation: `{prefix}.{l}.weight` `[in, out]`,
+    /// `{prefix}.{l}.bias`, and with a standardisation `{prefix}.input_norm.mean`
+    /// and `{prefix}.input_norm.inv_std` `[m]`.
     pub fn tensors(&self, prefix: &str) -> Vec<(String, Vec<usize>, &[f32])> {
         let mut out = Vec::new();
+        if let Some(n) = &self.input_norm {
+            out.push((
+                format!("{prefix}.input_norm.mean"),
+                vec![n.mean.len()],
+                &n.mean[..],
+            ));
+            out.push((
+                format!("{prefix}.input_norm.inv_std"),
+                vec![n.inv_std.len()],
+                &n.inv_std[..],
+            ));
+        }
         for (i, l) in self.layers.iter().enumerate() {
             out.push((
                 format!("{prefix}.{i}.weight"),
@@ -457,8 +587,19 @@ impl Mlp {
         out
     }
 
-    /// Loads the tensors written by [`Mlp::tensors`], checking every shape.
+    /// Loads the tensors written by [`Mlp::tensors`], checking every shape;
+    /// the standardisation is the store's (none if it has none).
     pub fn load(&mut self, prefix: &str, store: &super::io::TensorStore) -> Result<()> {
+        let norm = match store.tensors.get(&format!("{prefix}.input_norm.mean")) {
+            None => None,
+            Some((shape, mean)) => Some(InputNorm {
+                mean: mean.clone(),
+                inv_std: store
+                    .get(&format!("{prefix}.input_norm.inv_std"), shape)?
+                    .to_vec(),
+            }),
+        };
+        self.set_input_norm(norm)?;
         for (i, l) in self.layers.clone().iter().enumerate() {
             let w = store.get(&format!("{prefix}.{i}.weight"), &[l.fan_in, l.fan_out])?;
             self.params[l.w..l.w + w.len()].copy_from_slice(w);
@@ -518,8 +659,14 @@ mod tests {
 
     /// Loss = sum(coef ⊙ y); compares analytic with central finite differences.
     fn grad_check(config: MlpConfig, h: f32) {
+        grad_check_norm(config, h, None)
+    }
+
+    /// [`grad_check`] on a network with an input standardisation.
+    fn grad_check_norm(config: MlpConfig, h: f32, norm: Option<InputNorm>) {
         let mut rng = seeded(3);
         let mut mlp = Mlp::new(config, &mut rng).unwrap();
+        mlp.set_input_norm(norm).unwrap();
         // Move biases off zero so they matter.
         for p in mlp.params.iter_mut() {
             *p += 0.1 * normal(&mut rng);
@@ -567,6 +714,82 @@ mod tests {
             worst = worst.max((fd - dx[i] as f64).abs() / (1.0 + fd.abs()));
         }
         assert!(worst < 5e-3, "worst relative gradient error {worst}");
+    }
+
+    /// Three of four input columns standardised (inv_std 0.5..2): the input
+    /// gradient carries the chain rule's factor.
+    #[test]
+    fn gradients_match_finite_differences_with_input_norm() {
+        let norm = InputNorm {
+            mean: vec![0.3, -0.5, 0.1],
+            inv_std: vec![2.0, 0.5, 1.3],
+        };
+        grad_check_norm(
+            MlpConfig::new(4, &[6, 5], 3, Activation::Tanh),
+            1e-2,
+            Some(norm),
+        );
+    }
+
+    /// The standardisation is the same network on pre-standardised input,
+    /// clips at ±CLIP (a clipped column passes no gradient), survives a
+    /// save/load and is fitted from the data's columns.
+    #[test]
+    fn input_norm_standardises_clips_and_round_trips() {
+        let mut rng = seeded(5);
+        let cfg = MlpConfig::new(3, &[8], 2, Activation::Tanh);
+        let plain = Mlp::new(cfg.clone(), &mut rng).unwrap();
+        let mut normed = plain.clone();
+        let norm = InputNorm {
+            mean: vec![1.0, -2.0],
+            inv_std: vec![0.5, 4.0],
+        };
+        normed.set_input_norm(Some(norm.clone())).unwrap();
+        // Row 1's second column is 4·(3 + 2) = 20 standard deviations out: clipped.
+        let x = [3.0, -1.5, 0.7, 0.0, 3.0, -0.2];
+        let z = [1.0, 2.0, 0.7, -0.5, InputNorm::CLIP, -0.2];
+        let (mut c1, mut c2) = (MlpCache::default(), MlpCache::default());
+        assert_eq!(
+            normed.forward(&x, 2, &mut c1),
+            plain.forward(&z, 2, &mut c2)
+        );
+        let dy = [0.3, -1.0, 0.8, 0.5];
+        let (mut dx, mut dz) = ([0.0; 6], [0.0; 6]);
+        normed.backward_input(&mut c1, &dy, &mut dx);
+        plain.backward_input(&mut c2, &dy, &mut dz);
+        assert_eq!(dx[4], 0.0, "a clipped column passes no gradient");
+        for (j, s) in [(0, 0.5), (1, 4.0), (2, 1.0), (3, 0.5), (5, 1.0)] {
+            assert_eq!(dx[j], dz[j] * s, "column {j}");
+        }
+        let mut st = crate::nn::TensorStore::default();
+        for (name, shape, v) in normed.tensors("net") {
+            st.insert(name, shape, v);
+        }
+        let mut back = Mlp::new(cfg, &mut seeded(6)).unwrap();
+        back.load("net", &st).unwrap();
+        assert_eq!(back.input_norm(), Some(&norm));
+        assert_eq!(back.params, normed.params);
+        // Without the tensors a load removes it.
+        let mut st2 = crate::nn::TensorStore::default();
+        for (name, shape, v) in plain.tensors("net") {
+            st2.insert(name, shape, v);
+        }
+        back.load("net", &st2).unwrap();
+        assert_eq!(back.input_norm(), None);
+        // Fit: column 0 mean 2, std 1; column 1 constant (std floored at 0.1).
+        let rows = [1.0, 5.0, 9.0, 3.0, 5.0, 9.0];
+        let f = InputNorm::fit(&rows, 3, 2, 0.1).unwrap();
+        assert_eq!(f.mean, vec![2.0, 5.0]);
+        assert_eq!(f.inv_std, vec![1.0, 10.0]);
+        assert!(InputNorm::fit(&[f32::NAN, 1.0], 2, 1, 0.1).is_err());
+        assert!(InputNorm::fit(&[], 2, 1, 0.1).is_err());
+        assert!(plain
+            .clone()
+            .set_input_norm(Some(InputNorm {
+                mean: vec![0.0; 4],
+                inv_std: vec![1.0; 4]
+            }))
+            .is_err());
     }
 
     #[test]

@@ -36,5 +36,5 @@ pub mod optim;
 
 pub use activation::{fast_tanh, Activation};
 pub use io::TensorStore;
-pub use mlp::{Init, Mlp, MlpCache, MlpConfig};
+pub use mlp::{Init, InputNorm, Mlp, MlpCache, MlpConfig};
 pub use optim::{clip_global_norm, global_norm, Adam, AdamConfig};
