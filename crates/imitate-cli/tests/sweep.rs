@@ -206,7 +206,7 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
     let spec = SPEC
         .replace(r#"methods = ["gail", "ess-infogail"]"#, r#"methods = ["ess-infogail"]"#)
         .replace("seeds = [0, 1]", "seeds = [0]")
-        + "\n[[variant]]\nname = \"l5\"\ndemos = { label_fraction = 0.05 }\n\n[[variant]]\nname = \"l20\"\ndemos = { label_fraction = 0.2 }\n";
+        + "\n[[variant]]\nname = \"l5\"\ndemos = { label_fraction = 0.05 }\n\n[[variant]]\nname = \"l20\"\ndemos = { label_fraction = 0.2 }\nset = { total_env_steps = 2880 }\n";
     std::fs::write(d.join("f.toml"), spec).unwrap();
     let (ok, log) = imitate(d, &["sweep", "f.toml", "--dir", "f", "--jobs", "2"]);
     assert!(ok, "{log}");
@@ -246,8 +246,10 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
             .lines()
             .find(|x| x.starts_with(&format!("| {l} · ess-infogail | 1/1 |")))
             .unwrap_or_else(|| panic!("no row of {l}: {v}"));
-        assert_eq!(row.matches('|').count(), 8, "{row}");
+        assert_eq!(row.matches('|').count(), 10, "{row}");
     }
+    // A variant's own budget is named beside the sweep's.
+    assert!(v.contains("4800 env steps per run, variant l20: 2880;"), "{v}");
     // Table 2: a row per imbalance and method, beside the paper's figures.
     let spec = SPEC.replace(r#"methods = ["gail", "ess-infogail"]"#, r#"methods = ["infogail", "ess-infogail"]"#)
         .replace("seeds = [0, 1]", "seeds = [0]")

@@ -100,7 +100,7 @@ fn chart(
             s.label(label.as_str())
                 .legend(|(x, y)| TriangleMarker::new((x + 9, y), 7, BLACK.filled()));
         }
-        draw_legend(&mut ch, 15)?;
+        draw_legend(&mut ch, 15, SeriesLabelPosition::MiddleRight)?;
         root.present().map_err(err)?;
         Ok(())
     })

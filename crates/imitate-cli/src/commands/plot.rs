@@ -171,7 +171,10 @@ fn draw_paths(
             });
         }
     }
-    draw_legend(&mut chart, 15)?;
+    // Upper left: empty for the 2D circles (they pass through the origin)
+    // and for a walker's torso path (x against a height near 1); the default
+    // middle right hides where a forward run ends.
+    draw_legend(&mut chart, 15, SeriesLabelPosition::UpperLeft)?;
     Ok(())
 }
 
@@ -179,9 +182,14 @@ pub(crate) type Chart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// The legend box both figures use.
-pub(crate) fn draw_legend<'a>(chart: &mut Chart<'a, 'a>, font_size: u32) -> Result<()> {
+pub(crate) fn draw_legend<'a>(
+    chart: &mut Chart<'a, 'a>,
+    font_size: u32,
+    position: SeriesLabelPosition,
+) -> Result<()> {
     chart
         .configure_series_labels()
+        .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", font_size))
@@ -260,7 +268,7 @@ fn curves(rd: &Path, out: &Path) -> Result<()> {
                         .map_err(err)?;
                 }
             }
-            draw_legend(&mut chart, 14)?;
+            draw_legend(&mut chart, 14, SeriesLabelPosition::MiddleRight)?;
         }
         root.present().map_err(err)?;
         Ok(())

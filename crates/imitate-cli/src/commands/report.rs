@@ -271,8 +271,23 @@ fn env_head(
         let run = imitate::experiment::RunDir::open(&c.dir)?;
         let cfg = imitate::algos::TrainConfig::from_run(&run)?;
         let d = &c.demo_params;
+        // A variant may set its own budget; name those beside the first cell's.
+        let mut other = std::collections::BTreeMap::new();
+        for c in &done[1..] {
+            let steps = imitate::algos::TrainConfig::from_run(&imitate::experiment::RunDir::open(
+                &c.dir,
+            )?)?
+            .total_env_steps;
+            if steps != cfg.total_env_steps {
+                other.insert(c.variant.as_str(), steps);
+            }
+        }
+        let others: String = other
+            .iter()
+            .map(|(v, n)| format!(", variant {v}: {n}"))
+            .collect();
         head.push_str(&format!(
-            "{} env steps per run; demonstrations: imbalance {}, labeled fraction {}; \
+            "{} env steps per run{others}; demonstrations: imbalance {}, labeled fraction {}; \
              metric protocol `{}` over {} repeats of {} steps per code.\n\n",
             cfg.total_env_steps,
             d.imbalance.map_or("default".into(), |v| v.to_string()),
