@@ -249,7 +249,10 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
         assert_eq!(row.matches('|').count(), 10, "{row}");
     }
     // A variant's own budget is named beside the sweep's.
-    assert!(v.contains("4800 env steps per run, variant l20: 2880;"), "{v}");
+    assert!(
+        v.contains("4800 env steps per run, variant l20: 2880;"),
+        "{v}"
+    );
     // Table 2: a row per imbalance and method, beside the paper's figures.
     let spec = SPEC.replace(r#"methods = ["gail", "ess-infogail"]"#, r#"methods = ["infogail", "ess-infogail"]"#)
         .replace("seeds = [0, 1]", "seeds = [0]")

@@ -274,10 +274,9 @@ fn env_head(
         // A variant may set its own budget; name those beside the first cell's.
         let mut other = std::collections::BTreeMap::new();
         for c in &done[1..] {
-            let steps = imitate::algos::TrainConfig::from_run(&imitate::experiment::RunDir::open(
-                &c.dir,
-            )?)?
-            .total_env_steps;
+            let steps =
+                imitate::algos::TrainConfig::from_run(&imitate::experiment::RunDir::open(&c.dir)?)?
+                    .total_env_steps;
             if steps != cfg.total_env_steps {
                 other.insert(c.variant.as_str(), steps);
             }
