@@ -56,9 +56,14 @@ pub enum Absorbing {
     Zero,
     /// An absorbing state whose reward, forever after, is the iteration's
     /// low quantile ([`ABSORBING_QUANTILE`]) of the policy rows' rewards: a
-    /// fall is as bad as the least expert-like steps seen, so living is
-    /// never worse than falling whatever the reward's sign.
+    /// fall is as bad as the least expert-like steps seen. Where that
+    /// quantile is positive (a discriminator that no longer saturates), a
+    /// fall is worth more than the zero of an ended episode, and a code
+    /// whose steps earn less than the quantile learns to fall.
     Floor,
+    /// [`Absorbing::Floor`] capped at zero: `r_abs = min(quantile, 0)`, so a
+    /// fall is never worth more than under either convention above.
+    FloorAtMostZero,
 }
 
 /// The quantile of the rollout's rewards an [`Absorbing::Floor`] state
@@ -83,7 +88,10 @@ pub fn add_absorbing_value(
     let mut sorted = rewards.to_vec();
     sorted.sort_by(f32::total_cmp);
     let i = ((sorted.len() - 1) as f64 * ABSORBING_QUANTILE).round() as usize;
-    let r_abs = sorted[i];
+    let r_abs = match mode {
+        Absorbing::FloorAtMostZero => sorted[i].min(0.0),
+        _ => sorted[i],
+    };
     let bonus = gamma * r_abs / (1.0 - gamma);
     for (r, _) in rewards.iter_mut().zip(terminated).filter(|(_, &t)| t) {
         *r += bonus;
@@ -217,6 +225,22 @@ mod tests {
             0.0
         );
         assert_eq!(z, before);
+        // Capped at zero: the same where the quantile is negative …
+        let mut c = before.clone();
+        let abs = add_absorbing_value(Absorbing::FloorAtMostZero, &mut c, &term, 0.99);
+        assert_eq!(abs, -0.99);
+        assert!((c[3] - want).abs() < 1e-3);
+        // … and nothing where every reward is positive (Floor would make a fall
+        // worth 0.99·1.01/(1 − 0.99) ≈ 100, more than most of these episodes).
+        let pos: Vec<f32> = before.iter().map(|x| x + 2.0).collect();
+        let (mut f, mut c) = (pos.clone(), pos.clone());
+        assert!(add_absorbing_value(Absorbing::Floor, &mut f, &term, 0.99) > 1.0);
+        assert!(f[3] > pos[3] + 99.0);
+        assert_eq!(
+            add_absorbing_value(Absorbing::FloorAtMostZero, &mut c, &term, 0.99),
+            0.0
+        );
+        assert_eq!(c, pos);
     }
     use crate::nn::loss::tests::check;
 
