@@ -305,6 +305,8 @@ fn a_config_file_trains_the_method_it_names_and_nothing_else() {
     // Out-of-range values are refused by the method's validate().
     let e = err("algo = \"ess-infogail\"\n[method]\ngumbel_tau = 0.0\n");
     assert!(e.contains("method.gumbel_tau"), "{e}");
+    let e = err("algo = \"ess-infogail\"\n[method]\nuniform_mix = 1.0\n");
+    assert!(e.contains("method.uniform_mix"), "{e}");
     let e = err("algo = \"triple-gail\"\n[method.selector]\nomega = 1.5\n");
     assert!(e.contains("method.selector.omega"), "{e}");
     let e = err("algo = \"bc\"\n[method]\nepochs = 0\n");
@@ -496,5 +498,38 @@ fn triple_gail_selector_labels_the_unlabeled_demos_and_codes_separate_modes() {
     assert!(
         nmi > 0.5 && nmi > gail + 0.2,
         "Triple-GAIL {nmi} vs GAIL {gail}"
+    );
+}
+
+/// `method.uniform_mix` reaches the latent space of Ess-InfoGAIL (not of its
+/// \GS ablation, which has no learned `p(c)` to mix with), and a run with
+/// it trains to finite metrics, its `p(c)` still learning.
+#[test]
+fn uniform_mix_reaches_the_skill_distribution_and_trains() {
+    let mut rng = imitate::rng::seeded(0);
+    let mut cfg = tiny("ess-infogail", 0);
+    cfg.set("method.uniform_mix", 0.5).unwrap();
+    let l = Learner::new(&cfg, 4, 2, 2, &mut rng).unwrap();
+    assert_eq!(l.latent.uniform_mix, 0.5);
+    let mut gs = tiny("ess-infogail-no-gs", 0);
+    gs.set("method.uniform_mix", 0.5).unwrap();
+    assert_eq!(
+        Learner::new(&gs, 4, 2, 2, &mut rng)
+            .unwrap()
+            .latent
+            .uniform_mix,
+        0.0
+    );
+    let d = demos();
+    let mut finite = true;
+    let (s, learner) = train(&cfg, &make_env, &d, None, None, &mut |p| {
+        finite &= p.record.disc.gan_loss.is_finite() && p.record.reward_mean.is_finite();
+        Ok(())
+    })
+    .unwrap();
+    assert!(finite && s.iterations > 0);
+    assert!(
+        learner.latent.theta.iter().any(|&t| t != 0.0),
+        "p(c) did not learn"
     );
 }

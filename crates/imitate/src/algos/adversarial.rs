@@ -131,6 +131,8 @@ impl AdversarialTrainer {
         let e = disc.qe.as_ref().map_or(0, |m| m.output_dim());
         let labeled = parts.labeled_batch && !ex.lab_y.is_empty();
         let log_prior: Vec<f32> = latent.probs().iter().map(|p| p.max(1e-12).ln()).collect();
+        // p(c)/q(c) per code when some episodes drew their code off p(c).
+        let code_weight = (latent.uniform_mix > 0.0).then(|| latent.off_prior_weights());
         let mut stats = DiscStats::default();
         let mut pbar = vec![0.0f32; if disc.qc.is_some() { k } else { 0 }];
         let mut probs = vec![0.0f32; b * k];
@@ -159,6 +161,10 @@ impl AdversarialTrainer {
             gather_rows(&sources, w, self.threads, &mut x);
             pass.forward(disc, &x, n, self.threads);
             let step_codes: Vec<usize> = idx_pi.iter().map(|&r| codes[r]).collect();
+            let pi_weight: Vec<f32> = match &code_weight {
+                Some(w) => step_codes.iter().map(|&c| w[c]).collect(),
+                None => Vec::new(),
+            };
             let mut dd = vec![0.0f32; n];
             let mut dqc = vec![0.0f32; if disc.qc.is_some() { n * k } else { 0 }];
             let mut dqe = vec![0.0f32; n * e];
@@ -188,6 +194,7 @@ impl AdversarialTrainer {
                 k,
                 idx_pi: &idx_pi,
                 codes: &step_codes,
+                pi_weight: &pi_weight,
                 idx_l: &idx_l,
                 ro,
                 latent,

@@ -20,7 +20,7 @@ use super::discriminator::{backward_all, Backward, DiscGrads, Discriminator, Spl
 use super::expert_data::ExpertData;
 use super::losses::{rim_loss, RimWeights};
 use super::record::DiscStats;
-use crate::nn::loss::{bce_with_logits, l1, softmax_cross_entropy};
+use crate::nn::loss::{bce_with_logits, l1, softmax_cross_entropy, weighted_bce_with_logits};
 use crate::nn::{Adam, AdamConfig, Mlp};
 use crate::rl::{LatentSpace, Rollout};
 use crate::rng::{fill_normal, Rng};
@@ -46,6 +46,10 @@ pub struct DiscStep<'a> {
     pub idx_pi: &'a [usize],
     /// Codes of the policy part, `[b]`.
     pub codes: &'a [usize],
+    /// `[b]` weights of the policy rows in `D`'s loss (empty: all 1), when
+    /// the rollout's codes came from another distribution than `p(c)`
+    /// ([`crate::rl::LatentSpace::off_prior_weights`]).
+    pub pi_weight: &'a [f32],
     /// Labeled-set rows of the labeled part (empty if not drawn).
     pub idx_l: &'a [usize],
     /// The iteration's rollout.
@@ -131,9 +135,11 @@ impl DiscStep<'_> {
         let d = &self.pass.d;
         let zeros = vec![0.0f32; b];
         let ones = vec![1.0f32; b];
-        let gl = bce_with_logits(
+        let w = (!self.pi_weight.is_empty()).then_some(self.pi_weight);
+        let gl = weighted_bce_with_logits(
             &d[..b],
             &zeros,
+            w,
             0.5 * c.gan_coef * policy_share,
             &mut self.dd[..b],
         ) + bce_with_logits(

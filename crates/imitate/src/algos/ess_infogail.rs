@@ -53,6 +53,12 @@ pub struct EssInfoGailConfig {
     pub prior_first_epoch_only: bool,
     /// Also train `p(c)` on the RIM prior term (the paper's eq. 9; see the module docs).
     pub prior_from_rim: bool,
+    /// Share of rollout episodes whose code is drawn from the uniform `p(c)`
+    /// instead of the learned one, in [0, 1) (0: the paper's). Their rows
+    /// give rare skills more PPO data; the discriminator weights policy rows
+    /// back to the learned mixture and `p(c)` learns from the others only
+    /// ([`crate::rl::LatentSpace::uniform_mix`]).
+    pub uniform_mix: f32,
     /// Width of the shifting variable ε.
     pub eps_dim: usize,
     /// Weight of the `Q^ε` L1 regression on policy data.
@@ -85,6 +91,7 @@ impl Default for EssInfoGailConfig {
             prior_lr: 1e-2,
             prior_first_epoch_only: true,
             prior_from_rim: true,
+            uniform_mix: 0.0,
             eps_dim: 1,
             eps_coef: 1.0,
             eps_reward_coef: 0.1,
@@ -132,6 +139,12 @@ impl MethodConfig for EssInfoGailConfig {
     fn validate(&self) -> Result<()> {
         positive("method.gumbel_tau", self.gumbel_tau as f64)?;
         positive("method.prior_lr", self.prior_lr as f64)?;
+        if !(0.0..1.0).contains(&self.uniform_mix) {
+            return Err(crate::error::Error::config(
+                "method.uniform_mix",
+                format!("{}: must be in [0, 1)", self.uniform_mix),
+            ));
+        }
         weights(&[
             ("task_reward_coef", self.task_reward_coef),
             ("eps_coef", self.eps_coef),
@@ -173,6 +186,11 @@ impl Method for EssInfoGail {
                 Labels::None
             },
             labeled_batch: c.qc_labeled_coef > 0.0,
+            uniform_mix: if c.learnable_prior {
+                c.uniform_mix
+            } else {
+                0.0
+            },
             ..Parts::GAIL
         }
     }

@@ -34,12 +34,13 @@ impl Learner {
         match super::build(cfg)? {
             Algo::Adversarial(mut method) => {
                 let parts = method.parts();
-                let latent = LatentSpace::new(
+                let mut latent = LatentSpace::new(
                     parts.skill_prior,
                     num_modes,
                     parts.eps_dim,
                     parts.gumbel_tau,
                 );
+                latent.uniform_mix = parts.uniform_mix;
                 let mut ppo_cfg = cfg.ppo.clone();
                 ppo_cfg.entropy_coef += parts.entropy_bonus;
                 let ppo = Ppo::new(ppo_cfg, obs_dim + latent.dim(), act_dim, rng)?;

@@ -66,6 +66,9 @@ pub struct Parts {
     pub real_side: RealSide,
     /// λ_H, an entropy bonus of the policy added to `ppo.entropy_coef`.
     pub entropy_bonus: f32,
+    /// Share of episodes whose code comes from the uniform `p(c)` instead of
+    /// the learned one ([`crate::rl::LatentSpace::uniform_mix`]).
+    pub uniform_mix: f32,
 }
 
 impl Parts {
@@ -80,6 +83,7 @@ impl Parts {
         labeled_batch: false,
         real_side: RealSide::Unlabeled,
         entropy_bonus: 0.0,
+        uniform_mix: 0.0,
     };
 }
 

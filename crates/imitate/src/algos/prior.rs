@@ -73,6 +73,10 @@ impl PriorTrainer {
                 return;
             }
             for (j, &r) in idx.iter().enumerate() {
+                if ro.off_prior[r] {
+                    // A code of the uniform p(c) does not depend on θ.
+                    continue;
+                }
                 let c = &ro.latent[r * ld..r * ld + k];
                 let dc = &dx[j * inp + obs_dim..j * inp + obs_dim + k];
                 gumbel_softmax_backward(c, &p, dc, tau, &mut dtheta);
@@ -88,5 +92,58 @@ impl PriorTrainer {
         }
         self.opt.step(&mut latent.theta, &dtheta);
         stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rl::ppo::PpoConfig;
+    use crate::rl::{LatentSource, SkillPrior};
+    use crate::rng::{seeded, uniform};
+
+    /// θ moves with the surrogate's gradient of the rows drawn from `p(c)`
+    /// and not at all when every row's code came from the uniform mix.
+    #[test]
+    fn rows_drawn_off_the_prior_do_not_move_theta() {
+        let (obs, act, k, n) = (3, 2, 3, 64);
+        let mut rng = seeded(5);
+        let mut latent = LatentSpace::new(SkillPrior::Gumbel, k, 0, 0.5);
+        let mut ro = Rollout::new(n, 1, obs, act, k);
+        for r in 0..n {
+            let mut z = [0.0; 3];
+            latent.sample(0, &mut rng, &mut z);
+            ro.latent[r * k..(r + 1) * k].copy_from_slice(&z);
+            let inp = &mut ro.inputs[r * (obs + k)..(r + 1) * (obs + k)];
+            inp.iter_mut()
+                .take(obs)
+                .for_each(|x| *x = uniform(&mut rng, -1.0, 1.0));
+            inp[obs..].copy_from_slice(&z);
+            ro.u[r * act..(r + 1) * act]
+                .iter_mut()
+                .for_each(|x| *x = uniform(&mut rng, -1.0, 1.0));
+            ro.advantages[r] = uniform(&mut rng, -1.0, 1.0);
+            ro.logp[r] = -2.0;
+        }
+        let moved = |off: bool| {
+            let mut ro = ro.clone();
+            ro.off_prior.iter_mut().for_each(|f| *f = off);
+            let mut rng = seeded(1);
+            let mut ppo = Ppo::new(PpoConfig::default(), obs + k, act, &mut rng).unwrap();
+            let mut lat = latent.clone();
+            let learn = PriorLearning {
+                lr: 0.1,
+                first_epoch_only: true,
+                rim_weight: None,
+            };
+            let mut tr = PriorTrainer::new(learn.lr, k);
+            tr.ppo_update(&mut ppo, &ro, &mut lat, obs, &learn, &[], &mut rng);
+            lat.theta.iter().map(|t| t.abs()).sum::<f32>()
+        };
+        assert!(
+            moved(false) > 1e-3,
+            "θ should learn from rows drawn from p(c)"
+        );
+        assert_eq!(moved(true), 0.0);
     }
 }

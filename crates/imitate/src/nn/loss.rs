@@ -23,12 +23,28 @@ pub fn sigmoid(x: f32) -> f32 {
 
 /// Binary cross-entropy on logits `z: [n]` against targets `t: [n]` in [0, 1].
 pub fn bce_with_logits(z: &[f32], t: &[f32], scale: f32, grad: &mut [f32]) -> f32 {
+    weighted_bce_with_logits(z, t, None, scale, grad)
+}
+
+/// [`bce_with_logits`] with a weight per row, `w: [n]` (`None`: all 1): the
+/// mean of `w_i · BCE_i`, its gradient times `scale` added to `grad`.
+pub fn weighted_bce_with_logits(
+    z: &[f32],
+    t: &[f32],
+    w: Option<&[f32]>,
+    scale: f32,
+    grad: &mut [f32],
+) -> f32 {
     assert!(z.len() == t.len() && grad.len() == z.len());
+    if let Some(w) = w {
+        assert_eq!(w.len(), z.len(), "bce: one weight per row");
+    }
     let n = z.len().max(1) as f32;
     let mut total = 0.0f64;
-    for ((&z, &t), g) in z.iter().zip(t).zip(grad.iter_mut()) {
-        total += (softplus(z) - z * t) as f64;
-        *g += scale * (sigmoid(z) - t) / n;
+    for (i, ((&z, &t), g)) in z.iter().zip(t).zip(grad.iter_mut()).enumerate() {
+        let wi = w.map_or(1.0, |w| w[i]);
+        total += (wi * (softplus(z) - z * t)) as f64;
+        *g += scale * wi * (sigmoid(z) - t) / n;
     }
     (total / n as f64) as f32
 }
@@ -168,6 +184,15 @@ pub(crate) mod tests {
         check(&[0.3, -1.2, 2.0, -30.0], &|x, g| {
             0.7 * bce_with_logits(x, &t, 0.7, g)
         });
+        // Weights: a row of weight 2 counts as two rows, one of weight 0 not at all.
+        let w = [2.0, 0.0, 0.5, 1.0];
+        check(&[0.3, -1.2, 2.0, -30.0], &|x, g| {
+            0.7 * weighted_bce_with_logits(x, &t, Some(&w), 0.7, g)
+        });
+        let mut g = vec![0.0; 2];
+        let l2 = weighted_bce_with_logits(&[0.0, 2.0], &[1.0, 0.0], Some(&[2.0, 0.0]), 1.0, &mut g);
+        assert!((l2 - std::f32::consts::LN_2).abs() < 1e-6);
+        assert_eq!(g[1], 0.0);
     }
 
     #[test]

@@ -46,6 +46,14 @@ pub struct LatentSpace {
     pub fixed_code: Option<usize>,
     /// When set, every entry of ε takes this value: evaluation.
     pub fixed_eps: Option<f32>,
+    /// With [`SkillPrior::Gumbel`], the share of episodes whose code is a
+    /// Gumbel-softmax sample of the uniform `p(c)` instead of the learned one
+    /// (0: none). Why: a learned `p(c)` that matches imbalanced
+    /// demonstrations gives a rare skill a few hundred rollout rows per
+    /// iteration, too few for PPO to learn it; the loop weights such rows in
+    /// the discriminator (see [`LatentSpace::off_prior_weights`]) and keeps
+    /// them out of `p(c)`'s gradient.
+    pub uniform_mix: f32,
 }
 
 impl LatentSpace {
@@ -60,7 +68,28 @@ impl LatentSpace {
             tau,
             fixed_code: None,
             fixed_eps: None,
+            uniform_mix: 0.0,
         }
+    }
+
+    /// `w[j] = p(j) / q(j)` for the rollout's code distribution
+    /// `q = (1 − m)·p + m/K` (`m` = [`LatentSpace::uniform_mix`]): weighting a
+    /// policy row of code `j` by `w[j]` turns the discriminator's expectation
+    /// over `q`'s episodes into one over `p`'s, the mixture the
+    /// demonstrations are compared with. All ones when `m` = 0.
+    pub fn off_prior_weights(&self) -> Vec<f32> {
+        let (m, k) = (self.uniform_mix, self.k as f32);
+        self.probs()
+            .iter()
+            .map(|&p| {
+                let q = (1.0 - m) * p + m / k;
+                if q > 0.0 {
+                    p / q
+                } else {
+                    1.0
+                }
+            })
+            .collect()
     }
 
     /// `p(c)`.
@@ -94,8 +123,9 @@ impl LatentSource for LatentSpace {
         self.k + self.eps_dim
     }
 
-    fn sample(&mut self, _env: usize, rng: &mut Rng, out: &mut [f32]) {
+    fn sample(&mut self, _env: usize, rng: &mut Rng, out: &mut [f32]) -> bool {
         let (c, eps) = out.split_at_mut(self.k);
+        let mut off_prior = false;
         if let Some(j) = self.fixed_code.filter(|_| self.k > 0) {
             c.fill(0.0);
             c[j] = 1.0;
@@ -108,8 +138,14 @@ impl LatentSource for LatentSpace {
                     c[j] = 1.0;
                 }
                 SkillPrior::Gumbel => {
+                    // Drawn only when mixing, so that runs without it keep their bits.
+                    off_prior = self.uniform_mix > 0.0 && uniform(rng, 0.0, 1.0) < self.uniform_mix;
                     let g: Vec<f32> = (0..self.k).map(|_| gumbel(rng)).collect();
-                    gumbel_softmax(&self.theta, &g, self.tau, c);
+                    if off_prior {
+                        gumbel_softmax(&vec![0.0; self.k], &g, self.tau, c);
+                    } else {
+                        gumbel_softmax(&self.theta, &g, self.tau, c);
+                    }
                 }
             }
         }
@@ -117,6 +153,7 @@ impl LatentSource for LatentSpace {
             Some(v) => eps.fill(v),
             None => eps.iter_mut().for_each(|e| *e = uniform(rng, -1.0, 1.0)),
         }
+        off_prior
     }
 }
 
@@ -159,6 +196,50 @@ mod tests {
             gumbel_softmax_backward(&c, &p, &wc, tau, grad);
             c.iter().zip(&wc).map(|(a, b)| a * b).sum()
         });
+    }
+
+    /// With `uniform_mix = m`, a share `m` of the codes is flagged and spread
+    /// evenly over the skills whatever `p(c)`; the weights `p/q` bring the
+    /// mixture's code frequencies back to `p(c)`; without mixing nothing is
+    /// flagged.
+    #[test]
+    fn uniform_mix_flags_its_codes_and_the_weights_restore_the_prior() {
+        let mut space = LatentSpace::new(SkillPrior::Gumbel, 3, 1, 0.1);
+        space.theta = vec![3.0, 0.0, -1.0];
+        let plain = space.clone();
+        space.uniform_mix = 0.4;
+        let (mut rng, n) = (crate::rng::seeded(9), 30_000);
+        let (mut flagged, mut counts, mut flagged_counts) = (0usize, [0.0f64; 3], [0usize; 3]);
+        let w = space.off_prior_weights();
+        let mut out = [0.0; 4];
+        for _ in 0..n {
+            let off = space.sample(0, &mut rng, &mut out);
+            let j = space.code_of(&out);
+            counts[j] += w[j] as f64;
+            if off {
+                flagged += 1;
+                flagged_counts[j] += 1;
+            }
+        }
+        assert!((flagged as f64 / n as f64 - 0.4).abs() < 0.01, "{flagged}");
+        for c in flagged_counts {
+            assert!(
+                (c as f64 / flagged as f64 - 1.0 / 3.0).abs() < 0.02,
+                "{flagged_counts:?}"
+            );
+        }
+        let p = space.probs();
+        for j in 0..3 {
+            assert!(
+                (counts[j] / n as f64 - p[j] as f64).abs() < 0.01,
+                "{counts:?} vs {p:?}"
+            );
+        }
+        // No mixing: no flags and unit weights (that the draws keep their
+        // bits is the golden run's test).
+        let mut plain = plain;
+        assert!(plain.off_prior_weights().iter().all(|&w| w == 1.0));
+        assert!((0..100).all(|_| !plain.sample(0, &mut rng, &mut out)));
     }
 
     #[test]

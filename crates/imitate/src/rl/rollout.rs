@@ -13,8 +13,10 @@ use crate::rng::Rng;
 pub trait LatentSource {
     /// Width of the code (0 for none).
     fn dim(&self) -> usize;
-    /// Writes the code of the episode env `env` is starting into `out: [dim]`.
-    fn sample(&mut self, env: usize, rng: &mut Rng, out: &mut [f32]);
+    /// Writes the code of the episode env `env` is starting into `out: [dim]`;
+    /// true when the code was drawn from another distribution than the one
+    /// being learned (see [`crate::rl::LatentSpace::uniform_mix`]).
+    fn sample(&mut self, env: usize, rng: &mut Rng, out: &mut [f32]) -> bool;
 }
 
 /// No latent code: a policy of the observation alone (experts, task PPO).
@@ -24,7 +26,9 @@ impl LatentSource for NoLatent {
     fn dim(&self) -> usize {
         0
     }
-    fn sample(&mut self, _: usize, _: &mut Rng, _: &mut [f32]) {}
+    fn sample(&mut self, _: usize, _: &mut Rng, _: &mut [f32]) -> bool {
+        false
+    }
 }
 
 /// One finished episode, for logging.
@@ -79,6 +83,9 @@ pub struct Rollout {
     pub terminated: Vec<bool>,
     /// `[T·N]`: episode ended here (terminal or time limit).
     pub episode_end: Vec<bool>,
+    /// `[T·N]`: the row's code was drawn off the learned skill distribution
+    /// ([`LatentSource::sample`]).
+    pub off_prior: Vec<bool>,
     /// `[T·N]`: the env's true mode.
     pub modes: Vec<usize>,
     /// `[T·N, 2]`: the env's 2-D position after the step (NaN if it has none).
@@ -94,6 +101,7 @@ pub struct Rollout {
     /// Episodes that finished during the last collection.
     pub episodes: Vec<EpisodeStats>,
     cur_latent: Vec<f32>,
+    cur_off_prior: Vec<bool>,
     running: Vec<(f32, f32, usize)>,
     started: bool,
     scratch_u: Vec<f32>,
@@ -132,6 +140,7 @@ impl Rollout {
             rewards: vec![0.0; rows],
             terminated: vec![false; rows],
             episode_end: vec![false; rows],
+            off_prior: vec![false; rows],
             modes: vec![0; rows],
             positions: vec![0.0; rows * 2],
             values: vec![0.0; rows],
@@ -140,6 +149,7 @@ impl Rollout {
             returns: vec![0.0; rows],
             episodes: Vec::new(),
             cur_latent: vec![0.0; n_envs * latent_dim],
+            cur_off_prior: vec![false; n_envs],
             running: vec![(0.0, 0.0, 0); n_envs],
             started: false,
             scratch_u: vec![0.0; n_envs * act_dim],
@@ -167,6 +177,7 @@ impl Rollout {
     pub fn state(&self) -> serde_json::Value {
         serde_json::json!({
             "cur_latent": self.cur_latent,
+            "cur_off_prior": self.cur_off_prior,
             "running": self.running,
             "started": self.started,
         })
@@ -184,6 +195,19 @@ impl Rollout {
                 "saved for another env count or latent width",
             ));
         }
+        // Absent in resume points written before the field existed: no
+        // code was drawn off the prior then.
+        let off: Vec<bool> = match f("cur_off_prior") {
+            serde_json::Value::Null => vec![false; self.cur_off_prior.len()],
+            v => serde_json::from_value(v).map_err(bad)?,
+        };
+        if off.len() != self.cur_off_prior.len() {
+            return Err(crate::Error::config(
+                "rollout state",
+                "saved for another env count",
+            ));
+        }
+        self.cur_off_prior = off;
         self.started = serde_json::from_value(f("started")).map_err(bad)?;
         self.cur_latent = cur;
         self.running = running;
@@ -219,7 +243,8 @@ impl Rollout {
         if !self.started {
             venv.reset_all()?;
             for i in 0..n {
-                latent.sample(i, rng, &mut self.cur_latent[i * ld..(i + 1) * ld]);
+                self.cur_off_prior[i] =
+                    latent.sample(i, rng, &mut self.cur_latent[i * ld..(i + 1) * ld]);
             }
             self.running.iter_mut().for_each(|r| *r = (0.0, 0.0, 0));
             self.started = true;
@@ -235,6 +260,7 @@ impl Rollout {
             }
             self.obs[base * d..(base + n) * d].copy_from_slice(venv.obs());
             self.latent[base * ld..(base + n) * ld].copy_from_slice(&self.cur_latent);
+            self.off_prior[base..base + n].copy_from_slice(&self.cur_off_prior);
             self.inputs[base * inp..(base + n) * inp].copy_from_slice(&self.scratch_in);
             policy.act(
                 &self.scratch_in,
@@ -283,7 +309,8 @@ impl Rollout {
                     z,
                 );
                 if self.episode_end[row] {
-                    latent.sample(i, rng, &mut self.cur_latent[i * ld..(i + 1) * ld]);
+                    self.cur_off_prior[i] =
+                        latent.sample(i, rng, &mut self.cur_latent[i * ld..(i + 1) * ld]);
                 }
             }
         }
