@@ -532,19 +532,24 @@ mod x86 {
                 }
             }
         }
-        let (mut ap, mut bp) = (a, b);
+        // Each row of A from its own base pointer at one shared offset: the
+        // broadcasts' addresses then depend on one add per step, not on a
+        // chain of R adds (what LLVM made of `ap + r·a_row`).
+        let rows: [*const f32; R] = std::array::from_fn(|r| a.add(r * a_row));
+        let mut bp = b;
+        let mut off = 0usize;
         for _ in 0..k {
             let mut bv = [L::zero(); NV];
             for (v, x) in bv.iter_mut().enumerate() {
                 *x = L::load::<FULL>(bp.add(w * v), masks[v]);
             }
-            for (r, row) in acc.iter_mut().enumerate() {
-                let av = L::bcast(ap.add(r * a_row));
+            for (row, base) in acc.iter_mut().zip(&rows) {
+                let av = L::bcast(base.add(off));
                 for (x, bx) in row.iter_mut().zip(&bv) {
                     *x = L::fma(av, *bx, *x);
                 }
             }
-            ap = ap.add(a_step);
+            off += a_step;
             bp = bp.add(ldb);
         }
         for (r, row) in acc.iter().enumerate() {
