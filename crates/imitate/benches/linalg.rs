@@ -4,7 +4,9 @@
 //! Run: `cargo bench -p imitate --bench linalg`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use imitate::nn::linalg::{matmul, matmul_nt, matmul_then, matmul_tn, Start, Then};
+use imitate::nn::linalg::{
+    matmul, matmul_nt, matmul_then, matmul_tn, set_precision, Precision, Start, Then,
+};
 use imitate::nn::Activation;
 
 fn data(n: usize, f: f32) -> Vec<f32> {
@@ -116,6 +118,23 @@ fn kernels(cr: &mut Criterion) {
         g.bench_function("plain product", |bn| {
             bn.iter(|| matmul(&mut c, &a, &w, m, k, n, false))
         });
+        // The same three products in bf16 on AMX tiles, where the CPU has them.
+        if Precision::Bf16.available() {
+            set_precision(Precision::Bf16).unwrap();
+            g.bench_function("forward (bias, tanh) bf16", |bn| {
+                bn.iter(|| {
+                    let then = Then::Act(Activation::Tanh);
+                    matmul_then(&mut c, &a, &w, m, k, n, Start::Bias(&bias), then)
+                })
+            });
+            g.bench_function("weight gradient bf16", |bn| {
+                bn.iter(|| matmul_tn(&mut gw, &a, &d, m, k, n, true))
+            });
+            g.bench_function("input gradient bf16", |bn| {
+                bn.iter(|| matmul_nt(&mut dx, &d, &w, m, n, k, false))
+            });
+            set_precision(Precision::F32).unwrap();
+        }
         g.finish();
     }
 }

@@ -89,11 +89,14 @@ struct Job {
     next: AtomicUsize,
     done: AtomicUsize,
     panic: Mutex<Option<Box<dyn std::any::Any + Send>>>,
+    /// The caller's matrix-product precision, which its tasks run at.
+    precision: crate::nn::linalg::Precision,
 }
 
 impl Job {
     /// Claims and runs tasks until none is left.
     fn work(&self) {
+        crate::nn::linalg::inherit_precision(self.precision);
         loop {
             let i = self.next.fetch_add(1, Ordering::Relaxed);
             let Some(slot) = self.tasks.get(i) else {
@@ -159,6 +162,7 @@ impl Pool {
             next: AtomicUsize::new(0),
             done: AtomicUsize::new(0),
             panic: Mutex::new(None),
+            precision: crate::nn::linalg::precision(),
         });
         let sh = &self.shared;
         *sh.job.lock().unwrap_or_else(|e| e.into_inner()) = Some(job.clone());

@@ -533,3 +533,53 @@ fn uniform_mix_reaches_the_skill_distribution_and_trains() {
         "p(c) did not learn"
     );
 }
+
+/// `matmul = "bf16"` (AMX tiles) learns what f32 products learn: the same
+/// bar as Ess-InfoGAIL's at f32 above, with other bits (the setting reaches
+/// the kernels). Where the CPU has no AMX, the run is refused naming the key.
+#[test]
+fn bf16_products_learn_what_f32_products_learn() {
+    use imitate::nn::linalg::Precision;
+    let d = demos();
+    let mut clf = classifier(&d);
+    let run = |matmul: Precision, seed: u64, clf: &mut BehaviourClassifier| {
+        let mut c = tiny("ess-infogail", seed);
+        c.matmul = matmul;
+        // A step well below a bf16 step at 1.0 (0.008), where rounded
+        // operands would bias the finite difference.
+        c.set("method.disc.gp_sigma", 1e-3).unwrap();
+        let mut losses = Vec::new();
+        let r = train(&c, &make_env, &d, Some(clf), None, &mut |p| {
+            losses.push((p.record.disc.gan_loss, p.record.disc.grad_penalty));
+            Ok(())
+        });
+        r.map(|(s, _)| (s.eval.unwrap().nmi, losses))
+    };
+    if !Precision::Bf16.available() {
+        let e = run(Precision::Bf16, 0, &mut clf).unwrap_err().to_string();
+        assert!(e.contains("matmul") && e.contains("AMX"), "{e}");
+        eprintln!("no AMX-BF16 here: only the refusal is checked");
+        return;
+    }
+    let (_, f32_losses) = run(Precision::F32, 0, &mut clf).unwrap();
+    let runs: Vec<_> = (0..2)
+        .map(|s| run(Precision::Bf16, s, &mut clf).unwrap())
+        .collect();
+    assert_ne!(runs[0].1, f32_losses, "bf16 gave the f32 bits");
+    assert!(runs
+        .iter()
+        .all(|r| r.1.iter().all(|l| l.0.is_finite() && l.1.is_finite())));
+    // The penalty's finite difference is taken in f32: in the first
+    // iteration (the same weights at first) it matches the f32 run's, to
+    // 0.04% here. Taken at bf16 it came out 4% larger (the hidden layers'
+    // rounded inputs).
+    let (gp16, gp32) = (runs[0].1[0].1, f32_losses[0].1);
+    eprintln!("first iteration's gradient penalty: bf16 {gp16}, f32 {gp32}");
+    assert!(
+        (gp16 - gp32).abs() < 0.01 * gp32,
+        "bf16 {gp16} vs f32 {gp32}"
+    );
+    let nmi: Vec<f64> = runs.iter().map(|r| r.0).collect();
+    eprintln!("NMI ess-infogail at bf16 {nmi:?}");
+    assert!(nmi.iter().sum::<f64>() / 2.0 > 0.6, "{nmi:?}");
+}

@@ -138,6 +138,13 @@ pub struct TrainConfig {
     /// trains beside the policy). Results depend on this number (the order of
     /// sums changes) but not on scheduling.
     pub threads: usize,
+    /// The number format of the networks' matrix products: `f32` (the same
+    /// bits on every machine), or `bf16` (operands rounded to bfloat16, sums
+    /// in f32, on Intel AMX tiles; several times faster there, refused
+    /// elsewhere; see [`crate::nn::linalg::Precision`]).
+    /// (Configs written before it existed read as `f32`.)
+    #[serde(default)]
+    pub matmul: crate::nn::linalg::Precision,
     /// Save a checkpoint every this many iterations (0: only the final one).
     pub checkpoint_every: usize,
     /// Write the resume point `checkpoints/resume.safetensors` every this
@@ -185,6 +192,7 @@ impl TrainConfig {
             seed: 0,
             env_threads: 1,
             threads: 2,
+            matmul: Default::default(),
             checkpoint_every: 0,
             resume_every: 10,
             demos: None,
@@ -255,6 +263,10 @@ impl TrainConfig {
         at_least("total_env_steps", self.total_env_steps, 1)?;
         at_least("threads", self.threads, 1)?;
         at_least("env_threads", self.env_threads, 1)?;
+        if !self.matmul.available() {
+            // The error of `set_precision`, before anything is written.
+            crate::nn::linalg::set_precision(self.matmul)?;
+        }
         self.ppo.validate()?;
         self.eval.validate()?;
         self.classifier.validate()?;

@@ -96,6 +96,9 @@ pub struct PenaltyPass {
     pub dd: Vec<f32>,
     /// Set when this update's penalty is waiting for its backward.
     pub pending: bool,
+    /// At bf16 products: the unperturbed rows' pass in f32 (see
+    /// [`DiscStep::gradient_penalty`]).
+    pub clean: SplitPass,
 }
 
 impl PenaltyPass {
@@ -229,17 +232,35 @@ impl DiscStep<'_> {
             }
         }
         let gp = &mut *self.gp;
+        // Both sides of the difference in f32: at bf16 products the rounding
+        // of the operands (a bf16 step is 0.008 at 1.0, σ is 0.01) would
+        // drown `D(x+δ) - D(x)`.
+        let bf16 = crate::nn::linalg::precision() != crate::nn::linalg::Precision::F32;
+        let f32_products = crate::nn::linalg::scoped_precision(crate::nn::linalg::Precision::F32)
+            .expect("f32 products run everywhere");
         gp.pass.forward(self.disc, self.aux_x, b, self.threads);
+        let clean = if bf16 {
+            gp.clean
+                .forward(self.disc, &self.x[b * w..2 * b * w], b, self.threads);
+            &gp.clean.d[..]
+        } else {
+            &self.pass.d[b..2 * b]
+        };
+        drop(f32_products);
         let s2 = c.gp_sigma * c.gp_sigma;
         gp.dd.clear();
         gp.dd.resize(b, 0.0);
         let mut pen = 0.0;
         for (i, g2) in gp.dd.iter_mut().enumerate() {
-            let diff = gp.pass.d[i] - self.pass.d[b + i];
+            let diff = gp.pass.d[i] - clean[i];
             pen += diff * diff / s2;
-            let g = c.gp_coef * 2.0 * diff / (s2 * b as f32);
-            *g2 = g;
-            self.dd[b + i] -= g;
+            *g2 = c.gp_coef * 2.0 * diff / (s2 * b as f32);
+        }
+        // The backward stays at the run's precision: the two sides' parameter
+        // gradients share the same rounded weights (in f32 it cost a quarter
+        // of the bf16 discriminator phase, with no change in what was learned).
+        for (d, g) in self.dd[b..2 * b].iter_mut().zip(&gp.dd) {
+            *d -= g;
         }
         self.stats.grad_penalty += pen / b as f32;
         gp.pending = true;

@@ -107,6 +107,8 @@ pub fn train_from(
 ) -> Result<(TrainSummary, Learner)> {
     let start = Instant::now();
     cfg.validate()?;
+    // This thread's products (and its parallel sections') for the run.
+    let _precision = crate::nn::linalg::scoped_precision(cfg.matmul)?;
     let spec = make_env()?.spec().clone();
     // The trainers check the rows and labels they take, with the errors of
     // `check_data`; building the expert rows twice would only cost time.

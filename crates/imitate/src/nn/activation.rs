@@ -164,6 +164,25 @@ pub(crate) mod simd {
         tanh_lanes!(x, set1, min, max, mul, fma, div)
     }
 
+    /// `p / q` by a 14-bit reciprocal and one Newton step (within an ulp or
+    /// two of the division, at a fifth of its cost): for the bf16 products,
+    /// where results already differ from the f32 kernels' bits.
+    #[inline(always)]
+    unsafe fn div_newton16(p: __m512, q: __m512) -> __m512 {
+        let r = _mm512_rcp14_ps(q);
+        let e = _mm512_fnmadd_ps(q, r, _mm512_set1_ps(1.0));
+        _mm512_mul_ps(p, _mm512_fmadd_ps(r, e, r))
+    }
+
+    /// [`tanh16`] with [`div_newton16`] for the division.
+    #[inline(always)]
+    pub unsafe fn tanh16_newton(x: __m512) -> __m512 {
+        use std::arch::x86_64::_mm512_set1_ps as set1;
+        use std::arch::x86_64::{_mm512_fmadd_ps as fma, _mm512_max_ps as max};
+        use std::arch::x86_64::{_mm512_min_ps as min, _mm512_mul_ps as mul};
+        tanh_lanes!(x, set1, min, max, mul, fma, div_newton16)
+    }
+
     /// [`tanh_grad8`] on 16 lanes.
     #[inline(always)]
     pub unsafe fn tanh_grad16(y: __m512, g: __m512) -> __m512 {
@@ -214,6 +233,41 @@ impl Activation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The reciprocal-and-Newton division of the bf16 epilogue stays within
+    /// 2e-7 of the exact division's result, and NaN stays NaN.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn newton_tanh_is_the_division_tanh_to_float_precision() {
+        if !std::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512 here: nothing to check");
+            return;
+        }
+        #[target_feature(enable = "avx512f")]
+        unsafe fn both(x: &[f32; 16]) -> ([f32; 16], [f32; 16]) {
+            use std::arch::x86_64::*;
+            let v = _mm512_loadu_ps(x.as_ptr());
+            let (mut a, mut b) = ([0.0; 16], [0.0; 16]);
+            _mm512_storeu_ps(a.as_mut_ptr(), simd::tanh16(v));
+            _mm512_storeu_ps(b.as_mut_ptr(), simd::tanh16_newton(v));
+            (a, b)
+        }
+        let mut worst = 0.0f32;
+        for i in 0..4000 {
+            let x: [f32; 16] = std::array::from_fn(|j| (i * 16 + j) as f32 * 3e-4 - 10.0);
+            // SAFETY: AVX-512F is present (checked above).
+            let (a, b) = unsafe { both(&x) };
+            for (a, b) in a.iter().zip(&b) {
+                worst = worst.max((a - b).abs());
+            }
+        }
+        assert!(worst < 2e-7, "largest difference {worst}");
+        let mut x = [0.5f32; 16];
+        x[3] = f32::NAN;
+        // SAFETY: as above.
+        let (_, b) = unsafe { both(&x) };
+        assert!(b[3].is_nan() && b[2].is_finite());
+    }
 
     #[test]
     fn fast_tanh_is_accurate_everywhere() {

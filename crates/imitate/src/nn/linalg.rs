@@ -18,9 +18,85 @@
 //! not depend on tiling, on how many rows a call gets, or on whether a
 //! product is computed in one call or in column blocks.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
+
+use serde::{Deserialize, Serialize};
 
 use super::activation::Activation;
+
+#[cfg(target_arch = "x86_64")]
+mod amx;
+
+/// The number format of the products' operands.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Precision {
+    /// f32 throughout: the same bits on every CPU with AVX2 + FMA.
+    #[default]
+    F32,
+    /// Operands rounded to bfloat16, sums in f32, on Intel AMX tiles (Xeon
+    /// Sapphire Rapids and later), for products whose three sides are all at
+    /// least 32 (thinner ones stay f32). Several times faster there; results
+    /// differ from `f32` in the third significant digit.
+    Bf16,
+}
+
+impl Precision {
+    /// Whether this machine runs products at this precision.
+    pub fn available(self) -> bool {
+        match self {
+            Precision::F32 => true,
+            #[cfg(target_arch = "x86_64")]
+            Precision::Bf16 => amx::available(),
+            #[cfg(not(target_arch = "x86_64"))]
+            Precision::Bf16 => false,
+        }
+    }
+}
+
+thread_local! {
+    /// The precision of this thread's products (the pool's workers take
+    /// their caller's, see [`crate::par`]).
+    static PRECISION: Cell<Precision> = const { Cell::new(Precision::F32) };
+}
+
+/// The precision of the calling thread's products.
+pub fn precision() -> Precision {
+    PRECISION.get()
+}
+
+/// Sets the precision of the calling thread's products (and of the parallel
+/// sections it starts) and returns the previous one; refuses one this
+/// machine does not run.
+pub fn set_precision(p: Precision) -> crate::Result<Precision> {
+    if !p.available() {
+        return Err(crate::Error::config(
+            "matmul",
+            "\"bf16\" needs AMX-BF16 tiles (Intel Xeon Sapphire Rapids or later, on Linux), \
+             which this machine lacks; use \"f32\"",
+        ));
+    }
+    Ok(PRECISION.replace(p))
+}
+
+/// Sets the calling thread's precision until the guard is dropped.
+pub fn scoped_precision(p: Precision) -> crate::Result<PrecisionGuard> {
+    set_precision(p).map(PrecisionGuard)
+}
+
+/// Restores the precision it replaced when dropped ([`scoped_precision`]).
+pub struct PrecisionGuard(Precision);
+
+impl Drop for PrecisionGuard {
+    fn drop(&mut self) {
+        PRECISION.set(self.0);
+    }
+}
+
+/// For the pool's workers: take the caller's precision (checked there).
+pub(crate) fn inherit_precision(p: Precision) {
+    PRECISION.set(p);
+}
 
 /// What the product is added to.
 #[derive(Clone, Copy, Debug)]
@@ -226,6 +302,11 @@ impl Op {
         };
         if self.m == 0 || self.n == 0 {
             return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if PRECISION.get() == Precision::Bf16 && self.m.min(self.n).min(self.k) >= 32 {
+            // Set only where `amx::available()` (see `set_precision`).
+            return amx::run(self, c, start, then);
         }
         #[cfg(target_arch = "x86_64")]
         match path {
@@ -792,6 +873,117 @@ mod tests {
             matmul_start(&mut c, &a, &b, m, k, n, Start::Bias(&bias));
             let with_bias: Vec<f64> = (0..m * n).map(|i| want[i] + bias[i % n] as f64).collect();
             assert!(close(&c, &with_bias, k), "bias {m}x{k}x{n}");
+        }
+    }
+
+    /// `x` rounded to the nearest bfloat16 (ties to even), as f32.
+    fn bf16(x: f32) -> f32 {
+        let b = x.to_bits();
+        f32::from_bits((b + 0x7fff + ((b >> 16) & 1)) & 0xffff_0000)
+    }
+
+    /// Runs `f` at `Precision::Bf16`, or says why not and skips.
+    fn with_bf16(f: impl FnOnce()) -> bool {
+        if !Precision::Bf16.available() {
+            eprintln!("no AMX-BF16 here: the bf16 kernels are not exercised");
+            return false;
+        }
+        let old = set_precision(Precision::Bf16).unwrap();
+        f();
+        set_precision(old).unwrap();
+        true
+    }
+
+    /// The AMX kernels compute the exact product of the bf16-rounded
+    /// operands (up to f32 sums), in all three layouts and with every start
+    /// and epilogue, across the edges of their 32×32 blocks and 32-step
+    /// reductions; thinner products keep the f32 kernels' bits.
+    #[test]
+    fn bf16_products_are_the_rounded_operands_products() {
+        with_bf16(|| {
+            for &(m, k, n) in &[
+                (32, 32, 32),
+                (37, 45, 50),
+                (100, 100, 100),
+                (1500, 100, 100),
+                (33, 1500, 48),
+                (64, 33, 17 + 16),
+                (40, 64, 112),
+            ] {
+                let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+                let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
+                let y: Vec<f32> = (0..m * n).map(|i| (i as f32 * 0.29).sin()).collect();
+                let bias: Vec<f32> = (0..n).map(|i| i as f32 * 0.1 - 0.5).collect();
+                let (ar, br): (Vec<f32>, Vec<f32>) = (
+                    a.iter().map(|&x| bf16(x)).collect(),
+                    b.iter().map(|&x| bf16(x)).collect(),
+                );
+                let want = naive(&ar, &br, m, k, n);
+                let ok = |c: &[f32], want: &[f64]| close(c, want, k);
+                let mut c = vec![f32::NAN; m * n];
+                matmul(&mut c, &a, &b, m, k, n, false);
+                assert!(ok(&c, &want), "nn {m}x{k}x{n}");
+                // Not the f32 product: the rounding is there.
+                let exact = naive(&a, &b, m, k, n);
+                assert!(!close(&c, &exact, 1), "nn {m}x{k}x{n}: not rounded?");
+                let mut c = vec![f32::NAN; m * n];
+                matmul_tn(&mut c, &transpose(&a, m, k), &b, k, m, n, false);
+                assert!(ok(&c, &want), "tn {m}x{k}x{n}");
+                let mut c = vec![f32::NAN; m * n];
+                matmul_nt(&mut c, &a, &transpose(&b, k, n), m, k, n, false);
+                assert!(ok(&c, &want), "nt {m}x{k}x{n}");
+                let mut c = vec![1.0; m * n];
+                matmul_tn(&mut c, &transpose(&a, m, k), &b, k, m, n, true);
+                let plus1: Vec<f64> = want.iter().map(|v| v + 1.0).collect();
+                assert!(ok(&c, &plus1), "tn acc {m}x{k}x{n}");
+                for act in [Activation::Tanh, Activation::Relu] {
+                    let mut c = vec![f32::NAN; m * n];
+                    matmul_then(&mut c, &a, &b, m, k, n, Start::Bias(&bias), Then::Act(act));
+                    let mut pre: Vec<f32> = (0..m * n)
+                        .map(|i| (want[i] + bias[i % n] as f64) as f32)
+                        .collect();
+                    act.forward(&mut pre);
+                    let pre64: Vec<f64> = pre.iter().map(|&v| v as f64).collect();
+                    assert!(ok(&c, &pre64), "act {act:?} {m}x{k}x{n}");
+                    let mut c = vec![f32::NAN; m * n];
+                    matmul_then(&mut c, &a, &b, m, k, n, Start::Zero, Then::ActGrad(act, &y));
+                    let mut g: Vec<f32> = want.iter().map(|&v| v as f32).collect();
+                    act.backward(&y, &mut g);
+                    let g64: Vec<f64> = g.iter().map(|&v| v as f64).collect();
+                    assert!(ok(&c, &g64), "act grad {act:?} {m}x{k}x{n}");
+                }
+            }
+            // A reduction shorter than 32 keeps the f32 kernels.
+            let (m, k, n) = (40, 12, 64);
+            let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+            let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
+            let mut c = vec![0.0; m * n];
+            matmul(&mut c, &a, &b, m, k, n, false);
+            assert!(close(&c, &naive(&a, &b, m, k, n), k));
+        });
+    }
+
+    /// A parallel section's tasks run at the precision of the thread that
+    /// started it, and a thread's setting does not leak into other threads.
+    #[test]
+    fn workers_take_their_callers_precision() {
+        let seen = std::sync::Mutex::new(Vec::new());
+        let run = || {
+            crate::par::scope(2, |sc| {
+                for _ in 0..4 {
+                    sc.spawn(|| seen.lock().unwrap().push(precision()));
+                }
+            })
+        };
+        run();
+        assert!(seen.lock().unwrap().iter().all(|&p| p == Precision::F32));
+        seen.lock().unwrap().clear();
+        if with_bf16(run) {
+            assert!(seen.lock().unwrap().iter().all(|&p| p == Precision::Bf16));
+            assert_eq!(precision(), Precision::F32);
+        } else {
+            let e = set_precision(Precision::Bf16).unwrap_err().to_string();
+            assert!(e.contains("matmul") && e.contains("AMX"), "{e}");
         }
     }
 
