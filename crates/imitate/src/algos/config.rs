@@ -140,7 +140,7 @@ pub struct TrainConfig {
     pub threads: usize,
     /// The number format of the networks' matrix products: `f32` (the same
     /// bits on every machine), or `bf16` (operands rounded to bfloat16, sums
-    /// in f32, on Intel AMX tiles; several times faster there, refused
+    /// in f32, on Intel AMX tiles; about 1.5× faster there, refused
     /// elsewhere; see [`crate::nn::linalg::Precision`]).
     /// (Configs written before it existed read as `f32`.)
     #[serde(default)]
@@ -263,10 +263,7 @@ impl TrainConfig {
         at_least("total_env_steps", self.total_env_steps, 1)?;
         at_least("threads", self.threads, 1)?;
         at_least("env_threads", self.env_threads, 1)?;
-        if !self.matmul.available() {
-            // The error of `set_precision`, before anything is written.
-            crate::nn::linalg::set_precision(self.matmul)?;
-        }
+        self.matmul.check()?;
         self.ppo.validate()?;
         self.eval.validate()?;
         self.classifier.validate()?;

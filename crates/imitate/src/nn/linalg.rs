@@ -36,12 +36,26 @@ pub enum Precision {
     F32,
     /// Operands rounded to bfloat16, sums in f32, on Intel AMX tiles (Xeon
     /// Sapphire Rapids and later), for products whose three sides are all at
-    /// least 32 (thinner ones stay f32). Several times faster there; results
-    /// differ from `f32` in the third significant digit.
+    /// least 32 (thinner ones stay f32). About 1.5× faster per iteration on
+    /// the 2D job there; results differ from `f32` in the third significant
+    /// digit.
     Bf16,
 }
 
 impl Precision {
+    /// An error naming the `matmul` key unless this machine runs products
+    /// at this precision.
+    pub fn check(self) -> crate::Result<()> {
+        if self.available() {
+            return Ok(());
+        }
+        Err(crate::Error::config(
+            "matmul",
+            "\"bf16\" needs AMX-BF16 tiles (Intel Xeon Sapphire Rapids or later, on Linux), \
+             which this machine lacks; use \"f32\"",
+        ))
+    }
+
     /// Whether this machine runs products at this precision.
     pub fn available(self) -> bool {
         match self {
@@ -69,13 +83,7 @@ pub fn precision() -> Precision {
 /// sections it starts) and returns the previous one; refuses one this
 /// machine does not run.
 pub fn set_precision(p: Precision) -> crate::Result<Precision> {
-    if !p.available() {
-        return Err(crate::Error::config(
-            "matmul",
-            "\"bf16\" needs AMX-BF16 tiles (Intel Xeon Sapphire Rapids or later, on Linux), \
-             which this machine lacks; use \"f32\"",
-        ));
-    }
+    p.check()?;
     Ok(PRECISION.replace(p))
 }
 
