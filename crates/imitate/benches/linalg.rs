@@ -5,7 +5,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use imitate::nn::linalg::{
-    matmul, matmul_nt, matmul_then, matmul_tn, set_precision, Precision, Start, Then,
+    add_col_sums, matmul, matmul_nt, matmul_then, matmul_tn, set_precision, Precision, Start, Then,
 };
 use imitate::nn::Activation;
 
@@ -117,6 +117,11 @@ fn kernels(cr: &mut Criterion) {
         });
         g.bench_function("plain product", |bn| {
             bn.iter(|| matmul(&mut c, &a, &w, m, k, n, false))
+        });
+        // The layer's bias gradient, a column sum of its output gradient.
+        let mut gb = vec![0.0; n];
+        g.bench_function("bias gradient", |bn| {
+            bn.iter(|| add_col_sums(&mut gb, &d, n))
         });
         // The same three products in bf16 on AMX tiles, where the CPU has them.
         if Precision::Bf16.available() {

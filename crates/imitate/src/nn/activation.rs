@@ -87,6 +87,39 @@ unsafe fn tanh_slice_fma(xs: &mut [f32]) {
         .for_each(|x| *x = tanh_body!(*x, |a: f32, b: f32, c: f32| a.mul_add(b, c)));
 }
 
+/// `out[i] = g[i] · (1 - y[i]²)` for `i < n`, 8 lanes at a time where the CPU
+/// has AVX2 (the same operations lane for lane, so the same bits).
+///
+/// # Safety
+/// `y`, `g` and `out` hold `n` elements; `out` may be `g`.
+unsafe fn tanh_grad_raw(y: *const f32, g: *const f32, out: *mut f32, n: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        return tanh_grad_avx2(y, g, out, n);
+    }
+    for i in 0..n {
+        let y = *y.add(i);
+        *out.add(i) = *g.add(i) * (1.0 - y * y);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn tanh_grad_avx2(y: *const f32, g: *const f32, out: *mut f32, n: usize) {
+    let mut i = 0;
+    while i + 8 <= n {
+        simd::store(
+            out.add(i),
+            simd::tanh_grad8(simd::load(y.add(i)), simd::load(g.add(i))),
+        );
+        i += 8;
+    }
+    for i in i..n {
+        let y = *y.add(i);
+        *out.add(i) = *g.add(i) * (1.0 - y * y);
+    }
+}
+
 /// Eight lanes at a time, for the slice loop and for the matrix kernels,
 /// which apply an activation to a register tile before storing it. Lane for
 /// lane the same operations as the scalar forms, so fused and unfused paths
@@ -219,13 +252,38 @@ impl Activation {
     /// need not keep pre-activations.
     pub fn backward(self, y: &[f32], grad: &mut [f32]) {
         match self {
-            Activation::Tanh => grad.iter_mut().zip(y).for_each(|(g, &y)| *g *= 1.0 - y * y),
+            Activation::Tanh => {
+                assert_eq!(y.len(), grad.len(), "tanh backward: shapes");
+                let g = grad.as_mut_ptr();
+                // SAFETY: three views of `y.len()` elements; each output element
+                // is written after its own inputs are read.
+                unsafe { tanh_grad_raw(y.as_ptr(), g, g, y.len()) }
+            }
             Activation::Relu => grad.iter_mut().zip(y).for_each(|(g, &y)| {
                 if y <= 0.0 {
                     *g = 0.0
                 }
             }),
             Activation::Identity => {}
+        }
+    }
+
+    /// `out = dy` turned into the gradient w.r.t. the activation's input:
+    /// [`Activation::backward`] without first copying `dy` into `out`.
+    pub fn backward_from(self, y: &[f32], dy: &[f32], out: &mut [f32]) {
+        match self {
+            Activation::Tanh => {
+                assert!(
+                    y.len() == dy.len() && y.len() == out.len(),
+                    "tanh backward: shapes"
+                );
+                // SAFETY: as in `backward`, with `dy` and `out` apart.
+                unsafe { tanh_grad_raw(y.as_ptr(), dy.as_ptr(), out.as_mut_ptr(), y.len()) }
+            }
+            _ => {
+                out.copy_from_slice(dy);
+                self.backward(y, out);
+            }
         }
     }
 }

@@ -226,6 +226,33 @@ pub fn matmul_nt(dst: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: u
     });
 }
 
+/// `sums[j] += Σ_r x[r, j]` over the rows of `x: [rows, cols]` (a layer's
+/// bias gradient), each sum added to in row order, so in the same order (and
+/// to the same bits) as a row-by-row loop; the sums stay in registers over
+/// the rows instead of a load and a store per row.
+pub fn add_col_sums(sums: &mut [f32], x: &[f32], cols: usize) {
+    assert_eq!(sums.len(), cols, "add_col_sums: sums shape");
+    assert_eq!(x.len() % cols.max(1), 0, "add_col_sums: x shape");
+    if cols == 0 {
+        return;
+    }
+    let rows = x.len() / cols;
+    #[cfg(target_arch = "x86_64")]
+    match path() {
+        // SAFETY: the asserts cover both regions; the path was detected.
+        Path::Avx512 => {
+            return unsafe { x86::col_sums_avx512(sums.as_mut_ptr(), x.as_ptr(), rows, cols) }
+        }
+        Path::Avx2 => {
+            return unsafe { x86::col_sums_avx2(sums.as_mut_ptr(), x.as_ptr(), rows, cols) }
+        }
+        Path::Fallback => {}
+    }
+    for row in x.chunks_exact(cols) {
+        sums.iter_mut().zip(row).for_each(|(s, v)| *s += v);
+    }
+}
+
 /// `dst: [cols, rows]` = the transpose of `src: [rows, cols]` (resized to fit).
 pub fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
     assert_eq!(
@@ -265,6 +292,16 @@ thread_local! {
     static FORCE: std::cell::Cell<Option<Path>> = const { std::cell::Cell::new(None) };
 }
 
+/// The path products run on: the widest this CPU has, or a narrower one a
+/// test forced (a forced path never widens what the CPU has).
+fn path() -> Path {
+    match (FORCE.get(), best_path()) {
+        (Some(Path::Fallback), _) | (_, Path::Fallback) => Path::Fallback,
+        (Some(Path::Avx2), _) => Path::Avx2,
+        (_, best) => best,
+    }
+}
+
 /// The widest path this CPU runs.
 fn best_path() -> Path {
     use std::sync::OnceLock;
@@ -301,13 +338,7 @@ impl Op {
     /// # Safety
     /// `a`, `b` and `c` must cover the regions the strides describe.
     unsafe fn run(&self, c: *mut f32, start: Start, then: Then) {
-        let best = best_path();
-        // A forced path never widens what the CPU has.
-        let path = match (FORCE.get(), best) {
-            (Some(Path::Fallback), _) | (_, Path::Fallback) => Path::Fallback,
-            (Some(Path::Avx2), _) => Path::Avx2,
-            _ => best,
-        };
+        let path = path();
         if self.m == 0 || self.n == 0 {
             return;
         }
@@ -393,7 +424,7 @@ mod x86 {
     /// Reduction steps per block when `A` is read transposed (weight
     /// gradients, where the reduction runs over thousands of rows): keeps the
     /// block of both operands in L2.
-    const KC: usize = 256;
+    const KC: usize = 64;
 
     /// One vector register of `W` f32 lanes and what the kernels do with it.
     pub(super) trait Lanes {
@@ -401,12 +432,20 @@ mod x86 {
         /// Which lanes of a partial vector are in the matrix.
         type M: Copy;
         const W: usize;
+        /// Vectors of a full column strip: 2 on AVX2 (a 6×2 tile of 12
+        /// accumulators in 16 registers), 4 on AVX-512 (4×4: 16 of 32
+        /// registers; a 6×4 tile spilled and ran at half the speed).
+        const MAIN: usize;
+        /// The most vectors of the last strip, which takes what is left of
+        /// the columns in one strip (its last vector masked).
+        const WIDE: usize;
         unsafe fn mask(valid: usize) -> Self::M;
         unsafe fn zero() -> Self::V;
         unsafe fn load<const FULL: bool>(p: *const f32, m: Self::M) -> Self::V;
         unsafe fn store<const FULL: bool>(p: *mut f32, m: Self::M, v: Self::V);
         unsafe fn bcast(p: *const f32) -> Self::V;
         unsafe fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+        unsafe fn add(a: Self::V, b: Self::V) -> Self::V;
         unsafe fn tanh(x: Self::V) -> Self::V;
         unsafe fn tanh_grad(y: Self::V, g: Self::V) -> Self::V;
         unsafe fn relu(x: Self::V) -> Self::V;
@@ -419,6 +458,8 @@ mod x86 {
         type V = __m256;
         type M = __m256i;
         const W: usize = 8;
+        const MAIN: usize = 2;
+        const WIDE: usize = 2;
         #[inline(always)]
         unsafe fn mask(valid: usize) -> __m256i {
             let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
@@ -453,6 +494,10 @@ mod x86 {
             _mm256_fmadd_ps(a, b, c)
         }
         #[inline(always)]
+        unsafe fn add(a: __m256, b: __m256) -> __m256 {
+            _mm256_add_ps(a, b)
+        }
+        #[inline(always)]
         unsafe fn tanh(x: __m256) -> __m256 {
             simd::tanh8(x)
         }
@@ -476,6 +521,8 @@ mod x86 {
         type V = __m512;
         type M = __mmask16;
         const W: usize = 16;
+        const MAIN: usize = 4;
+        const WIDE: usize = 3;
         #[inline(always)]
         unsafe fn mask(valid: usize) -> __mmask16 {
             ((1u32 << valid.min(16)) - 1) as __mmask16
@@ -507,6 +554,10 @@ mod x86 {
         #[inline(always)]
         unsafe fn fma(a: __m512, b: __m512, c: __m512) -> __m512 {
             _mm512_fmadd_ps(a, b, c)
+        }
+        #[inline(always)]
+        unsafe fn add(a: __m512, b: __m512) -> __m512 {
+            _mm512_add_ps(a, b)
         }
         #[inline(always)]
         unsafe fn tanh(x: __m512) -> __m512 {
@@ -601,7 +652,7 @@ mod x86 {
         start: TileStart,
     ) {
         let (c, w) = (out.c, L::W);
-        let masks = [L::mask(cols), L::mask(cols.saturating_sub(w))];
+        let masks: [L::M; NV] = std::array::from_fn(|v| L::mask(cols.saturating_sub(v * w)));
         let mut acc = [[L::zero(); NV]; R];
         match start {
             TileStart::Zero => {}
@@ -641,22 +692,30 @@ mod x86 {
             off += a_step;
             bp = bp.add(ldb);
         }
-        for (r, row) in acc.iter().enumerate() {
-            for (v, x) in row.iter().enumerate() {
-                let at = r * ldc + w * v;
-                let x = match out.epi {
-                    Epi::Store => *x,
-                    Epi::Tanh => L::tanh(*x),
-                    Epi::Relu => L::relu(*x),
-                    Epi::TanhGrad => L::tanh_grad(L::load::<FULL>(out.y.add(at), masks[v]), *x),
-                    Epi::ReluGrad => L::relu_grad(L::load::<FULL>(out.y.add(at), masks[v]), *x),
-                };
-                L::store::<FULL>(c.add(at), masks[v], x);
-            }
+        // One unrolled pass per epilogue: a `match` inside the loop became a
+        // jump per vector and kept the accumulators in memory.
+        macro_rules! each {
+            (|$x:ident, $y:ident| $f:expr) => {
+                for (r, row) in acc.iter().enumerate() {
+                    for (v, &$x) in row.iter().enumerate() {
+                        let at = r * ldc + w * v;
+                        let $y = || L::load::<FULL>(out.y.add(at), masks[v]);
+                        L::store::<FULL>(c.add(at), masks[v], $f);
+                    }
+                }
+            };
+        }
+        match out.epi {
+            Epi::Store => each!(|x, _y| x),
+            Epi::Tanh => each!(|x, _y| L::tanh(x)),
+            Epi::Relu => each!(|x, _y| L::relu(x)),
+            Epi::TanhGrad => each!(|x, y| L::tanh_grad(y(), x)),
+            Epi::ReluGrad => each!(|x, y| L::relu_grad(y(), x)),
         }
     }
 
-    /// One column strip of up to `2·W` columns, rows `0..rows`, in tiles of 6.
+    /// One column strip of up to `NV·W` columns, rows `0..rows`, in tiles of
+    /// 6 rows (4 for a 4-vector strip).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     unsafe fn strip<L: Lanes, const NV: usize, const FULL: bool>(
@@ -687,6 +746,12 @@ mod x86 {
             };
         }
         let mut i = 0;
+        if NV >= 4 {
+            while i + 4 <= rows {
+                t!(4, i);
+                i += 4;
+            }
+        }
         while i + MR <= rows {
             t!(6, i);
             i += MR;
@@ -714,19 +779,32 @@ mod x86 {
         start: impl Fn(usize) -> TileStart,
     ) {
         let (n, w) = (op.n, L::W);
-        let mut j = 0;
-        while j + 2 * w <= n {
-            strip::<L, 2, true>(op, k, a, b.add(j), c.add(j), rows, 2 * w, start(j));
-            j += 2 * w;
+        macro_rules! s {
+            ($nv:literal, $full:literal, $j:expr, $cols:expr) => {
+                strip::<L, $nv, $full>(op, k, a, b.add($j), c.add($j), rows, $cols, start($j))
+            };
         }
-        let (cols, (b, c), s) = (n - j, (b.add(j), c.add(j)), start(j));
-        if cols == 0 {
-        } else if cols < w {
-            strip::<L, 1, false>(op, k, a, b, c, rows, cols, s)
-        } else if cols == w {
-            strip::<L, 1, true>(op, k, a, b, c, rows, cols, s)
-        } else {
-            strip::<L, 2, false>(op, k, a, b, c, rows, cols, s)
+        // Full strips of `MAIN` vectors, then the rest in one strip with its
+        // last vector masked unless full: 100 columns on AVX-512 are 64 + 36,
+        // not 96 + a 4-column strip whose FMAs wait on each other.
+        let mut j = 0;
+        while n - j > L::WIDE * w && n - j >= L::MAIN * w {
+            match L::MAIN {
+                4 => s!(4, true, j, 4 * w),
+                _ => s!(2, true, j, 2 * w),
+            }
+            j += L::MAIN * w;
+        }
+        let cols = n - j;
+        match (cols.div_ceil(w), cols % w == 0) {
+            (0, _) => {}
+            (1, true) => s!(1, true, j, cols),
+            (1, false) => s!(1, false, j, cols),
+            (2, true) => s!(2, true, j, cols),
+            (2, false) => s!(2, false, j, cols),
+            (3, true) => s!(3, true, j, cols),
+            (3, false) => s!(3, false, j, cols),
+            _ => s!(4, false, j, cols),
         }
     }
 
@@ -771,6 +849,60 @@ mod x86 {
             block::<L>(op, k, a, op.b, c.add(i * n), rows, first);
             i += rows;
         }
+    }
+
+    /// `sums[0..cols] += Σ_r x[r, 0..cols]` for one block of up to `NV`
+    /// vectors, the sums held in registers over all rows.
+    #[inline(always)]
+    unsafe fn col_sums_block<L: Lanes, const NV: usize>(
+        sums: *mut f32,
+        x: *const f32,
+        rows: usize,
+        ldx: usize,
+        cols: usize,
+    ) {
+        let w = L::W;
+        let masks: [L::M; NV] = std::array::from_fn(|v| L::mask(cols.saturating_sub(v * w)));
+        let mut acc: [L::V; NV] =
+            std::array::from_fn(|v| L::load::<false>(sums.add(v * w), masks[v]));
+        for r in 0..rows {
+            for (v, a) in acc.iter_mut().enumerate() {
+                *a = L::add(*a, L::load::<false>(x.add(r * ldx + v * w), masks[v]));
+            }
+        }
+        for (v, a) in acc.iter().enumerate() {
+            L::store::<false>(sums.add(v * w), masks[v], *a);
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn col_sums<L: Lanes>(sums: *mut f32, x: *const f32, rows: usize, cols: usize) {
+        let w = L::W;
+        let mut j = 0;
+        while j < cols {
+            let (s, xj, left) = (sums.add(j), x.add(j), cols - j);
+            match left.div_ceil(w) {
+                1 => col_sums_block::<L, 1>(s, xj, rows, cols, left),
+                2 => col_sums_block::<L, 2>(s, xj, rows, cols, left),
+                3 => col_sums_block::<L, 3>(s, xj, rows, cols, left),
+                _ => col_sums_block::<L, 4>(s, xj, rows, cols, left),
+            }
+            j += 4 * w;
+        }
+    }
+
+    /// # Safety
+    /// `sums` holds `cols` and `x` `rows · cols` elements; the CPU has AVX2.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn col_sums_avx2(sums: *mut f32, x: *const f32, rows: usize, cols: usize) {
+        col_sums::<Avx2>(sums, x, rows, cols)
+    }
+
+    /// # Safety
+    /// As [`col_sums_avx2`]; the CPU has AVX-512F.
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) unsafe fn col_sums_avx512(sums: *mut f32, x: *const f32, rows: usize, cols: usize) {
+        col_sums::<Avx512>(sums, x, rows, cols)
     }
 
     /// # Safety
@@ -832,14 +964,35 @@ mod tests {
     }
 
     #[test]
+    fn column_sums_equal_the_row_by_row_loop_bit_for_bit() {
+        for cols in [1, 6, 16, 33, 64, 100, 130] {
+            let rows = 37;
+            let x: Vec<f32> = (0..rows * cols)
+                .map(|i| (i as f32 * 0.73).sin() * 1e3)
+                .collect();
+            let start: Vec<f32> = (0..cols).map(|j| j as f32 * 0.1).collect();
+            let mut want = start.clone();
+            for row in x.chunks_exact(cols) {
+                want.iter_mut().zip(row).for_each(|(s, v)| *s += v);
+            }
+            each_path(|p| {
+                let mut got = start.clone();
+                add_col_sums(&mut got, &x, cols);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "{cols} columns ({p:?})");
+            });
+        }
+    }
+
+    #[test]
     fn three_layouts_match_naive_product() {
         each_path(three_layouts);
     }
 
     fn three_layouts(fallback: Path) {
-        // Shapes on both sides of every tile edge (6 rows, 8 / 16 / 32
-        // columns, 96-row blocks, 256-step reduction blocks), and empty
-        // reductions.
+        // Shapes on both sides of every tile edge (4 / 6 rows, 8 / 16 / 32 /
+        // 48 / 64 columns, 96-row blocks, 64-step reduction blocks), and
+        // empty reductions.
         let shapes = [
             (7, 5, 3),
             (5, 9, 33),
@@ -853,6 +1006,11 @@ mod tests {
             (300, 17, 6),
             (2, 64, 1),
             (11, 7, 25),
+            (9, 14, 80),
+            (6, 5, 64),
+            (10, 9, 50),
+            (7, 6, 113),
+            (5, 130, 20),
         ];
         for &(m, k, n) in &shapes {
             let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();

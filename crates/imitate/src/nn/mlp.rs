@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::activation::Activation;
-use super::linalg::{matmul_then, matmul_tn, transpose, Start, Then};
+use super::linalg::{add_col_sums, matmul_then, matmul_tn, transpose, Start, Then};
 use crate::error::{check_len, Error, Result};
 use crate::rng::{normal, uniform, Rng};
 
@@ -503,8 +503,8 @@ impl Mlp {
             // delta: [rows, out], then w.r.t. the last layer's pre-activation;
             // the hidden layers' derivatives are fused into the products below.
             let d = &mut delta[..rows * out_dim];
-            d.copy_from_slice(&dy[chunk(out_dim)]);
-            self.config.output.backward(&acts[n][chunk(out_dim)], d);
+            let y = &acts[n][chunk(out_dim)];
+            self.config.output.backward_from(y, &dy[chunk(out_dim)], d);
             for i in (0..n).rev() {
                 let l = self.layers[i];
                 let (fi, fo) = (l.fan_in, l.fan_out);
@@ -519,9 +519,7 @@ impl Mlp {
                         // dW[fan_in, fan_out] += xᵀ · delta
                         matmul_tn(gw, x, d, rows, fi, fo, true);
                     }
-                    for row in d.chunks_exact(fo) {
-                        gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
-                    }
+                    add_col_sums(gb, d, fo);
                 }
                 if i > 0 || want_dx {
                     // dX[rows, fan_in] = delta · Wᵀ, times the derivative of
