@@ -3,7 +3,7 @@
 //! Multi-modal adversarial imitation learning: GAIL and its latent-code
 //! relatives (InfoGAIL, Ess-InfoGAIL, ...) on a small, fast MLP engine.
 //!
-//! The modules follow the nouns of the Ess-InfoGAIL paper: [`env`] (tasks with
+//! The modules follow the nouns of the Ess-InfoGAIL paper: [`env`](mod@env) (tasks with
 //! behaviour modes), [`data`] (demonstrations), [`nn`] (networks), [`rl`]
 //! (latent codes, rollouts, PPO), [`algos`] (the methods, their shared loop and
 //! the run's config schema), [`metrics`] (the paper's evaluation) and

@@ -339,7 +339,7 @@ pub fn info_nce(
     crate::nn::linalg::matmul_tn(&mut dup, &sm, &ua, n, n, k, false);
     // Through the normalisation: ∂u/∂x = (I - u uᵀ) / |x|
     let back = |u: &[f32], norms: &[f32], du: &[f32], g: &mut [f32]| {
-        for i in 0..n {
+        for (i, &norm) in norms.iter().enumerate().take(n) {
             let r = i * k..(i + 1) * k;
             let dot: f32 = u[r.clone()]
                 .iter()
@@ -347,7 +347,7 @@ pub fn info_nce(
                 .map(|(x, y)| x * y)
                 .sum();
             for m in r {
-                g[m] += scale * (du[m] - dot * u[m]) / norms[i];
+                g[m] += scale * (du[m] - dot * u[m]) / norm;
             }
         }
     };

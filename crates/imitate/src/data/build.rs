@@ -220,7 +220,7 @@ pub fn build_demo_set(
     let mut next_episode = 0i64;
     let mut kept = Vec::new();
     let mut episodes = Vec::new();
-    for mode in 0..k {
+    for (mode, &factor) in factors.iter().enumerate() {
         let seed = child_seed(cfg.seed, mode as u64);
         let mut log = Vec::new();
         let mut pool = collect_expert_logged(
@@ -234,7 +234,7 @@ pub fn build_demo_set(
         );
         episodes.push(summarize_episodes(&log));
         next_episode = pool.episode.last().map_or(next_episode, |e| e + 1);
-        let keep = ((factors[mode] * cfg.per_mode as f64).round() as usize).max(1);
+        let keep = ((factor * cfg.per_mode as f64).round() as usize).max(1);
         kept.push(keep);
         pool.split[..keep]
             .iter_mut()
