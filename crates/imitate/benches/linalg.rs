@@ -121,7 +121,7 @@ fn kernels(cr: &mut Criterion) {
         // The layer's bias gradient, a column sum of its output gradient.
         let mut gb = vec![0.0; n];
         g.bench_function("bias gradient", |bn| {
-            bn.iter(|| add_col_sums(&mut gb, &d, n))
+            bn.iter(|| add_col_sums(&mut gb, &d, m, n))
         });
         // The same three products in bf16 on AMX tiles, where the CPU has them.
         if Precision::Bf16.available() {

@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
-use crate::nn::linalg::{matmul, matmul_start, matmul_tn, transpose, Start};
+use crate::nn::linalg::{add_col_sums, matmul, matmul_start, matmul_tn, transpose, Start};
 use crate::nn::{Activation, Init, Mlp, MlpCache, MlpConfig, TensorStore};
 use crate::rng::Rng;
 
@@ -290,11 +290,7 @@ impl Discriminator {
                     *v += gwt[(c0 + j) * width + p];
                 }
             }
-            for row in delta.chunks_exact(hn) {
-                gb.iter_mut()
-                    .zip(&row[c0..c0 + nh])
-                    .for_each(|(a, d)| *a += d);
-            }
+            add_col_sums(gb, &delta[c0..], b, hn);
         }
         // dh[b, width] = delta · Wᵀ, straight into the body's output gradient.
         matmul(body.output_grad_mut(width), delta, wt, b, hn, width, false);

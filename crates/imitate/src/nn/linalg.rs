@@ -226,29 +226,34 @@ pub fn matmul_nt(dst: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: u
     });
 }
 
-/// `sums[j] += Σ_r x[r, j]` over the rows of `x: [rows, cols]` (a layer's
-/// bias gradient), each sum added to in row order, so in the same order (and
+/// `sums[j] += Σ_r x[r·ld + j]` for the `rows` rows of a matrix `ld` wide,
+/// `j < sums.len()` (a layer's bias gradient, or a head's from its columns of
+/// a fused product), each sum added to in row order, so in the same order (and
 /// to the same bits) as a row-by-row loop; the sums stay in registers over
 /// the rows instead of a load and a store per row.
-pub fn add_col_sums(sums: &mut [f32], x: &[f32], cols: usize) {
-    assert_eq!(sums.len(), cols, "add_col_sums: sums shape");
-    assert_eq!(x.len() % cols.max(1), 0, "add_col_sums: x shape");
-    if cols == 0 {
+pub fn add_col_sums(sums: &mut [f32], x: &[f32], rows: usize, ld: usize) {
+    let cols = sums.len();
+    if cols == 0 || rows == 0 {
         return;
     }
-    let rows = x.len() / cols;
+    assert!(
+        cols <= ld && x.len() >= (rows - 1) * ld + cols,
+        "add_col_sums: {rows} rows of {cols} columns {ld} apart need more than {} elements",
+        x.len()
+    );
     #[cfg(target_arch = "x86_64")]
     match path() {
-        // SAFETY: the asserts cover both regions; the path was detected.
+        // SAFETY: the assert covers both regions; the path was detected.
         Path::Avx512 => {
-            return unsafe { x86::col_sums_avx512(sums.as_mut_ptr(), x.as_ptr(), rows, cols) }
+            return unsafe { x86::col_sums_avx512(sums.as_mut_ptr(), x.as_ptr(), rows, ld, cols) }
         }
         Path::Avx2 => {
-            return unsafe { x86::col_sums_avx2(sums.as_mut_ptr(), x.as_ptr(), rows, cols) }
+            return unsafe { x86::col_sums_avx2(sums.as_mut_ptr(), x.as_ptr(), rows, ld, cols) }
         }
         Path::Fallback => {}
     }
-    for row in x.chunks_exact(cols) {
+    for r in 0..rows {
+        let row = &x[r * ld..r * ld + cols];
         sums.iter_mut().zip(row).for_each(|(s, v)| *s += v);
     }
 }
@@ -876,33 +881,52 @@ mod x86 {
     }
 
     #[inline(always)]
-    unsafe fn col_sums<L: Lanes>(sums: *mut f32, x: *const f32, rows: usize, cols: usize) {
+    unsafe fn col_sums<L: Lanes>(
+        sums: *mut f32,
+        x: *const f32,
+        rows: usize,
+        ld: usize,
+        cols: usize,
+    ) {
         let w = L::W;
         let mut j = 0;
         while j < cols {
             let (s, xj, left) = (sums.add(j), x.add(j), cols - j);
             match left.div_ceil(w) {
-                1 => col_sums_block::<L, 1>(s, xj, rows, cols, left),
-                2 => col_sums_block::<L, 2>(s, xj, rows, cols, left),
-                3 => col_sums_block::<L, 3>(s, xj, rows, cols, left),
-                _ => col_sums_block::<L, 4>(s, xj, rows, cols, left),
+                1 => col_sums_block::<L, 1>(s, xj, rows, ld, left),
+                2 => col_sums_block::<L, 2>(s, xj, rows, ld, left),
+                3 => col_sums_block::<L, 3>(s, xj, rows, ld, left),
+                _ => col_sums_block::<L, 4>(s, xj, rows, ld, left),
             }
             j += 4 * w;
         }
     }
 
     /// # Safety
-    /// `sums` holds `cols` and `x` `rows · cols` elements; the CPU has AVX2.
+    /// `sums` holds `cols` elements and `x` rows of `cols` elements `ld`
+    /// apart; the CPU has AVX2.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn col_sums_avx2(sums: *mut f32, x: *const f32, rows: usize, cols: usize) {
-        col_sums::<Avx2>(sums, x, rows, cols)
+    pub(super) unsafe fn col_sums_avx2(
+        sums: *mut f32,
+        x: *const f32,
+        rows: usize,
+        ld: usize,
+        cols: usize,
+    ) {
+        col_sums::<Avx2>(sums, x, rows, ld, cols)
     }
 
     /// # Safety
     /// As [`col_sums_avx2`]; the CPU has AVX-512F.
     #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) unsafe fn col_sums_avx512(sums: *mut f32, x: *const f32, rows: usize, cols: usize) {
-        col_sums::<Avx512>(sums, x, rows, cols)
+    pub(super) unsafe fn col_sums_avx512(
+        sums: *mut f32,
+        x: *const f32,
+        rows: usize,
+        ld: usize,
+        cols: usize,
+    ) {
+        col_sums::<Avx512>(sums, x, rows, ld, cols)
     }
 
     /// # Safety
@@ -965,21 +989,32 @@ mod tests {
 
     #[test]
     fn column_sums_equal_the_row_by_row_loop_bit_for_bit() {
-        for cols in [1, 6, 16, 33, 64, 100, 130] {
+        // (columns, row stride): whole rows, and a block of columns inside wider rows.
+        for (cols, ld) in [
+            (1, 1),
+            (6, 6),
+            (16, 16),
+            (33, 33),
+            (64, 64),
+            (100, 100),
+            (130, 130),
+            (4, 6),
+            (37, 100),
+        ] {
             let rows = 37;
-            let x: Vec<f32> = (0..rows * cols)
+            let x: Vec<f32> = (0..rows * ld)
                 .map(|i| (i as f32 * 0.73).sin() * 1e3)
                 .collect();
             let start: Vec<f32> = (0..cols).map(|j| j as f32 * 0.1).collect();
             let mut want = start.clone();
-            for row in x.chunks_exact(cols) {
+            for row in x.chunks_exact(ld) {
                 want.iter_mut().zip(row).for_each(|(s, v)| *s += v);
             }
             each_path(|p| {
                 let mut got = start.clone();
-                add_col_sums(&mut got, &x, cols);
+                add_col_sums(&mut got, &x[..(rows - 1) * ld + cols], rows, ld);
                 let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&got), bits(&want), "{cols} columns ({p:?})");
+                assert_eq!(bits(&got), bits(&want), "{cols} of {ld} columns ({p:?})");
             });
         }
     }

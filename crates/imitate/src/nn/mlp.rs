@@ -519,7 +519,7 @@ impl Mlp {
                         // dW[fan_in, fan_out] += xᵀ · delta
                         matmul_tn(gw, x, d, rows, fi, fo, true);
                     }
-                    add_col_sums(gb, d, fo);
+                    add_col_sums(gb, d, rows, fo);
                 }
                 if i > 0 || want_dx {
                     // dX[rows, fan_in] = delta · Wᵀ, times the derivative of
