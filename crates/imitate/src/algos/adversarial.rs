@@ -12,7 +12,7 @@
 
 use std::time::Instant;
 
-use super::disc_step::{draw_rows, gather_rows, DiscOpt, DiscStep, PenaltyPass};
+use super::disc_step::{draw_rows, gather_rows, DiscOpt, DiscStep, PenaltyNoise, PenaltyPass};
 use super::discriminator::{Backward, SplitPass};
 use super::expert_data::{pairs, ExpertData};
 use super::learner::Learner;
@@ -168,21 +168,37 @@ impl AdversarialTrainer {
             let mut dd = vec![0.0f32; n];
             let mut dqc = vec![0.0f32; if disc.qc.is_some() { n * k } else { 0 }];
             let mut dqe = vec![0.0f32; n * e];
-            if disc.qc.is_some() {
-                // Diagnostics of Q^c: accuracy on the policy's codes; p̄ on the expert rows.
-                let hits = pass.qc[..b * k]
-                    .chunks_exact(k)
-                    .zip(&step_codes)
-                    .filter(|(z, &y)| argmax(z) == y)
-                    .count();
-                stats.qc_policy_acc += hits as f32 / b as f32;
-                softmax(&pass.qc[b * k..2 * b * k], k, &mut probs);
-                for row in probs.chunks_exact(k) {
-                    pbar.iter_mut()
-                        .zip(row)
-                        .for_each(|(a, p)| *a += p / (b * cfg.updates) as f32);
-                }
-            }
+            // The penalty's noise on a worker while this thread computes
+            // Q^c's probabilities and diagnostics (see `PenaltyNoise`).
+            let mut gp_noise = None;
+            let draw_ahead = cfg.gp_coef > 0.0 && self.threads > 1;
+            let (rng_now, sigma) = (&*rng, cfg.gp_sigma);
+            let gp_noise_out = &mut gp_noise;
+            crate::par::join(
+                if draw_ahead { self.threads } else { 1 },
+                move || {
+                    if draw_ahead {
+                        *gp_noise_out = Some(PenaltyNoise::draw(rng_now, sigma, b * w));
+                    }
+                },
+                || {
+                    if disc.qc.is_some() {
+                        // Diagnostics of Q^c: accuracy on the policy's codes; p̄ on the expert rows.
+                        let hits = pass.qc[..b * k]
+                            .chunks_exact(k)
+                            .zip(&step_codes)
+                            .filter(|(z, &y)| argmax(z) == y)
+                            .count();
+                        stats.qc_policy_acc += hits as f32 / b as f32;
+                        softmax(&pass.qc[b * k..2 * b * k], k, &mut probs);
+                        for row in probs.chunks_exact(k) {
+                            pbar.iter_mut()
+                                .zip(row)
+                                .for_each(|(a, p)| *a += p / (b * cfg.updates) as f32);
+                        }
+                    }
+                },
+            );
             grads.zero();
             let mut step = DiscStep {
                 disc,
@@ -199,10 +215,12 @@ impl AdversarialTrainer {
                 ro,
                 latent,
                 log_prior: &log_prior,
+                expert_probs: if disc.qc.is_some() { &probs } else { &[] },
                 ex,
                 it,
                 threads: self.threads,
                 rng,
+                gp_noise,
                 dd: &mut dd,
                 dqc: &mut dqc,
                 dqe: &mut dqe,

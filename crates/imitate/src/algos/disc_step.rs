@@ -58,6 +58,8 @@ pub struct DiscStep<'a> {
     pub latent: &'a LatentSpace,
     /// `log p(c)`, detached, `[K]`.
     pub log_prior: &'a [f32],
+    /// `[b, K]` softmax of `Q^c` on the expert rows (empty without the head).
+    pub expert_probs: &'a [f32],
     /// The expert rows.
     pub ex: &'a ExpertData,
     /// Iteration index.
@@ -66,6 +68,8 @@ pub struct DiscStep<'a> {
     pub threads: usize,
     /// The run's random stream.
     pub rng: &'a mut Rng,
+    /// The gradient penalty's noise drawn ahead ([`PenaltyNoise`]), or `None`.
+    pub gp_noise: Option<PenaltyNoise>,
     /// `[n]` gradient w.r.t. `D`'s logits.
     pub dd: &'a mut [f32],
     /// `[n, K]` gradient w.r.t. `Q^c`'s logits (empty without the head).
@@ -109,6 +113,34 @@ impl PenaltyPass {
             dd: Some(&self.dd),
             dqc: None,
             dqe: None,
+        }
+    }
+}
+
+/// The gradient penalty's noise, drawn by a pool worker from a copy of the
+/// run's stream while the loop's own thread works on the main pass (why: the
+/// draws are a serial tenth of the penalty's cost). It is used only if the
+/// stream is still where the copy was taken, i.e. no term drew before the
+/// penalty: then these are exactly the numbers the penalty would draw.
+pub struct PenaltyNoise {
+    /// The stream when the copy was taken.
+    pub rng_before: Rng,
+    /// `[b, w]` `N(0, σ²)` draws.
+    pub noise: Vec<f32>,
+    /// The stream after drawing them.
+    pub rng_after: Rng,
+}
+
+impl PenaltyNoise {
+    /// The noise for `n` values at `sigma`, from a copy of `rng`.
+    pub fn draw(rng: &Rng, sigma: f32, n: usize) -> PenaltyNoise {
+        let mut rng_after = rng.clone();
+        let mut noise = vec![0.0; n];
+        fill_normal(&mut rng_after, sigma, &mut noise);
+        PenaltyNoise {
+            rng_before: rng.clone(),
+            noise,
+            rng_after,
         }
     }
 }
@@ -199,6 +231,7 @@ impl DiscStep<'_> {
         let (b, k) = (self.b, self.k);
         let t = rim_loss(
             &self.pass.qc[b * k..2 * b * k],
+            self.expert_probs,
             k,
             self.log_prior,
             w,
@@ -219,7 +252,18 @@ impl DiscStep<'_> {
             !self.gp.pending,
             "gradient_penalty: called twice in one update"
         );
-        noisy_copy(&self.x[b * w..2 * b * w], c.gp_sigma, self.rng, self.aux_x);
+        let src = &self.x[b * w..2 * b * w];
+        match self.gp_noise.take() {
+            Some(p) if p.rng_before == *self.rng && p.noise.len() == src.len() => {
+                let PenaltyNoise {
+                    noise, rng_after, ..
+                } = p;
+                *self.rng = rng_after;
+                self.aux_x.clear();
+                self.aux_x.extend(noise.iter().zip(src).map(|(n, v)| n + v));
+            }
+            _ => noisy_copy(src, c.gp_sigma, self.rng, self.aux_x),
+        }
         if let Some(norm) = self.disc.body.input_norm() {
             // δ in standardised units: the penalty is on the gradient the
             // body sees, not on the raw one (inv_std up to 1e3 would make a
@@ -441,6 +485,19 @@ mod tests {
     use super::*;
     use crate::algos::discriminator::DiscShape;
     use crate::rng::seeded;
+
+    /// The worker's copy draws what the stream would have drawn in turn, and
+    /// leaves the stream's state the penalty continues from.
+    #[test]
+    fn noise_drawn_ahead_is_the_noise_drawn_in_turn() {
+        let rng = seeded(5);
+        let pre = PenaltyNoise::draw(&rng, 0.01, 37);
+        let (mut in_turn, mut out) = (rng.clone(), Vec::new());
+        noisy_copy(&[0.0; 37], 0.01, &mut in_turn, &mut out);
+        assert_eq!(pre.noise, out);
+        assert_eq!(pre.rng_after, in_turn);
+        assert_eq!(pre.rng_before, rng);
+    }
 
     /// The body moves by each Adam's first step (≈ its learning rate per
     /// parameter): `lr` for the gradient of D's terms; with `PerHead` also

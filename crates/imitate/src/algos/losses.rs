@@ -154,10 +154,12 @@ pub struct RimTerms {
 }
 
 /// RIM loss on skill logits `z: [n, k]` of unlabeled expert data against the
-/// (detached) prior `log_prior: [k]`. The marginal `p̄ = mean_i softmax(z_i)`.
-/// Adds `scale · ∂(weighted sum)/∂z` to `grad` and returns the raw terms.
+/// (detached) prior `log_prior: [k]`; `p` is `softmax(z)` (the loop has it
+/// already for its diagnostics). The marginal `p̄ = mean_i p_i`. Adds
+/// `scale · ∂(weighted sum)/∂z` to `grad` and returns the raw terms.
 pub fn rim_loss(
     z: &[f32],
+    p: &[f32],
     k: usize,
     log_prior: &[f32],
     w: RimWeights,
@@ -165,11 +167,10 @@ pub fn rim_loss(
     grad: &mut [f32],
 ) -> RimTerms {
     assert!(z.len().is_multiple_of(k) && grad.len() == z.len() && log_prior.len() == k);
+    assert_eq!(p.len(), z.len(), "rim_loss: one probability per logit");
     let n = z.len() / k;
     let inv_n = 1.0 / n.max(1) as f32;
     let cond = crate::nn::loss::softmax_entropy(z, k, scale * w.cond_entropy, grad);
-    let mut p = vec![0.0; z.len()];
-    softmax(z, k, &mut p);
     let mut pbar = vec![0.0f32; k];
     for row in p.chunks_exact(k) {
         pbar.iter_mut().zip(row).for_each(|(a, b)| *a += b * inv_n);
@@ -268,7 +269,15 @@ mod tests {
         // prior (0.25, 0.75): -Σ p̄ log p = -(0.5 ln .25 + 0.5 ln .75)
         let lp = [0.25f32.ln(), 0.75f32.ln()];
         let mut g = vec![0.0; 4];
-        let t = rim_loss(&[0.0; 4], 2, &lp, RimWeights::default(), 1.0, &mut g);
+        let t = rim_loss(
+            &[0.0; 4],
+            &[0.5; 4],
+            2,
+            &lp,
+            RimWeights::default(),
+            1.0,
+            &mut g,
+        );
         let ln2 = std::f32::consts::LN_2;
         assert!((t.cond_entropy - ln2).abs() < 1e-6);
         assert!((t.marginal + ln2).abs() < 1e-6);
@@ -281,7 +290,9 @@ mod tests {
         let z = [0.3, -0.2, 1.0, 0.5, 0.0, -1.0];
         let lp3 = [0.2f32.ln(), 0.3f32.ln(), 0.5f32.ln()];
         check(&z, &|x, g| {
-            let t = rim_loss(x, 3, &lp3, w, 1.0, g);
+            let mut p = vec![0.0; x.len()];
+            softmax(x, 3, &mut p);
+            let t = rim_loss(x, &p, 3, &lp3, w, 1.0, g);
             w.cond_entropy * t.cond_entropy + w.marginal * t.marginal + w.prior * t.prior
         });
     }

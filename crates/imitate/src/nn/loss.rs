@@ -21,6 +21,19 @@ pub fn sigmoid(x: f32) -> f32 {
     }
 }
 
+/// `(softplus(x), sigmoid(x))` from one `exp(-|x|)`, the same bits as the
+/// two functions (each takes that exp on its own): BCE needs both per row.
+#[inline]
+pub fn softplus_and_sigmoid(x: f32) -> (f32, f32) {
+    let e = (-x.abs()).exp();
+    let sig = if x >= 0.0 {
+        1.0 / (1.0 + e)
+    } else {
+        e / (1.0 + e)
+    };
+    (x.max(0.0) + e.ln_1p(), sig)
+}
+
 /// Binary cross-entropy on logits `z: [n]` against targets `t: [n]` in [0, 1].
 pub fn bce_with_logits(z: &[f32], t: &[f32], scale: f32, grad: &mut [f32]) -> f32 {
     weighted_bce_with_logits(z, t, None, scale, grad)
@@ -43,8 +56,9 @@ pub fn weighted_bce_with_logits(
     let mut total = 0.0f64;
     for (i, ((&z, &t), g)) in z.iter().zip(t).zip(grad.iter_mut()).enumerate() {
         let wi = w.map_or(1.0, |w| w[i]);
-        total += (wi * (softplus(z) - z * t)) as f64;
-        *g += scale * wi * (sigmoid(z) - t) / n;
+        let (softplus, sigmoid) = softplus_and_sigmoid(z);
+        total += (wi * (softplus - z * t)) as f64;
+        *g += scale * wi * (sigmoid - t) / n;
     }
     (total / n as f64) as f32
 }
@@ -107,15 +121,16 @@ pub fn softmax_entropy(logits: &[f32], k: usize, scale: f32, grad: &mut [f32]) -
     assert!(logits.len().is_multiple_of(k) && grad.len() == logits.len());
     let rows = logits.len() / k;
     let n = rows.max(1) as f32;
-    let mut lp = vec![0.0; k];
+    let (mut lp, mut p) = (vec![0.0; k], vec![0.0f32; k]);
     let mut total = 0.0f64;
     for (row, g) in logits.chunks_exact(k).zip(grad.chunks_exact_mut(k)) {
         log_softmax(row, k, &mut lp);
-        let h: f32 = -lp.iter().map(|l| l.exp() * l).sum::<f32>();
+        p.iter_mut().zip(&lp).for_each(|(p, l)| *p = l.exp());
+        let h: f32 = -p.iter().zip(&lp).map(|(p, l)| p * l).sum::<f32>();
         total += h as f64;
         // dH/dz_j = -p_j (log p_j + H)
         for j in 0..k {
-            g[j] += scale * (-lp[j].exp() * (lp[j] + h)) / n;
+            g[j] += scale * (-p[j] * (lp[j] + h)) / n;
         }
     }
     (total / n as f64) as f32
@@ -171,6 +186,23 @@ pub(crate) mod tests {
                 "index {i}: finite difference {fd}, analytic {}",
                 g[i]
             );
+        }
+    }
+
+    #[test]
+    fn the_shared_exp_gives_the_bits_of_softplus_and_sigmoid() {
+        let mut x = -40.0f32;
+        while x < 40.0 {
+            for v in [x, -x, x * 1e-20] {
+                let (sp, sg) = softplus_and_sigmoid(v);
+                assert_eq!(sp.to_bits(), softplus(v).to_bits(), "softplus({v})");
+                assert_eq!(sg.to_bits(), sigmoid(v).to_bits(), "sigmoid({v})");
+            }
+            x += 0.0137;
+        }
+        for v in [0.0f32, -0.0, f32::MIN_POSITIVE, -f32::MAX, f32::MAX] {
+            assert_eq!(softplus_and_sigmoid(v).0.to_bits(), softplus(v).to_bits());
+            assert_eq!(softplus_and_sigmoid(v).1.to_bits(), sigmoid(v).to_bits());
         }
     }
 
