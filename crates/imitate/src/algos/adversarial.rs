@@ -347,6 +347,7 @@ impl Trainer for AdversarialTrainer {
             }
         }
         let reward_mean = self.compute_rewards(&pi_x, &codes);
+        self.ro.codes = codes;
         ensure_finite("reward", it, "a policy reward", &self.ro.rewards)?;
         let t2 = Instant::now();
         let l = &mut self.learner;

@@ -88,6 +88,9 @@ pub struct Rollout {
     pub off_prior: Vec<bool>,
     /// `[T·N]`: the env's true mode.
     pub modes: Vec<usize>,
+    /// `[T·N]`: each row's skill code, set by a trainer whose policy has
+    /// codes (empty otherwise); read by [`crate::rl::PpoConfig::advantages_per_code`].
+    pub codes: Vec<usize>,
     /// `[T·N, 2]`: the env's 2-D position after the step (NaN if it has none).
     pub positions: Vec<f32>,
     /// `[T·N]`: `V(input)`.
@@ -142,6 +145,7 @@ impl Rollout {
             episode_end: vec![false; rows],
             off_prior: vec![false; rows],
             modes: vec![0; rows],
+            codes: Vec::new(),
             positions: vec![0.0; rows * 2],
             values: vec![0.0; rows],
             next_values: vec![0.0; rows],

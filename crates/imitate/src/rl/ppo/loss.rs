@@ -59,6 +59,28 @@ pub fn normalize(adv: &mut [f32]) {
         .for_each(|x| *x = ((*x as f64 - mean) * inv) as f32);
 }
 
+/// [`normalize`] within each group: the rows with `groups[i] == g` are
+/// standardised by their own mean and std.
+pub fn normalize_groups(adv: &mut [f32], groups: &[usize]) {
+    assert_eq!(
+        adv.len(),
+        groups.len(),
+        "normalize_groups: one group per row"
+    );
+    let n = groups.iter().max().map_or(0, |g| g + 1);
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (i, &g) in groups.iter().enumerate() {
+        members[g].push(i);
+    }
+    for rows in members.iter().filter(|r| !r.is_empty()) {
+        let mut v: Vec<f32> = rows.iter().map(|&i| adv[i]).collect();
+        normalize(&mut v);
+        for (&i, x) in rows.iter().zip(v) {
+            adv[i] = x;
+        }
+    }
+}
+
 /// `1 - Var(returns - values) / Var(returns)`: 1 is a perfect value function.
 pub fn explained_variance(values: &[f32], returns: &[f32]) -> f32 {
     let n = returns.len().max(1) as f64;
@@ -80,6 +102,34 @@ pub fn explained_variance(values: &[f32], returns: &[f32]) -> f32 {
 mod tests {
     use super::*;
     use crate::nn::loss::tests::check;
+
+    #[test]
+    fn each_group_is_standardised_on_its_own() {
+        // A common code with large advantages, a rare one with small ones.
+        let groups = [0, 0, 1, 0, 0, 1, 0, 0];
+        let adv0 = [10.0f32, -20.0, 0.1, 30.0, 5.0, -0.3, -12.0, 7.0];
+        let mut a = adv0;
+        normalize_groups(&mut a, &groups);
+        for g in 0..2 {
+            let v: Vec<f64> = (0..8)
+                .filter(|&i| groups[i] == g)
+                .map(|i| a[i] as f64)
+                .collect();
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+            assert!(
+                mean.abs() < 1e-6 && (var - 1.0).abs() < 1e-4,
+                "group {g}: {mean} {var}"
+            );
+        }
+        // The rare code's rows reach ±1, not the ±0.01 the batch's std gives them.
+        assert!(a[2] > 0.99 && a[5] < -0.99);
+        // One group is the batch's normalisation, bit for bit.
+        let (mut one, mut all) = (adv0, adv0);
+        normalize_groups(&mut one, &[3; 8]);
+        normalize(&mut all);
+        assert_eq!(one, all);
+    }
 
     #[test]
     fn at_ratio_one_loss_is_minus_mean_advantage() {

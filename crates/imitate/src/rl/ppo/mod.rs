@@ -18,7 +18,7 @@ use crate::error::{Error, Result};
 use crate::nn::dist::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_backward};
 use crate::nn::{clip_global_norm, Adam, AdamConfig, Init, Mlp, MlpCache, MlpConfig, TensorStore};
 use crate::rng::Rng;
-use loss::{clipped_surrogate, explained_variance, normalize};
+use loss::{clipped_surrogate, explained_variance, normalize, normalize_groups};
 
 /// KL-adaptive learning-rate schedule: after each epoch, divide the learning
 /// rates by `factor` if the approximate KL exceeds `2·target`, multiply by it
@@ -83,6 +83,12 @@ pub struct PpoConfig {
     pub value_lr: f32,
     /// Normalise advantages over the batch.
     pub normalize_advantages: bool,
+    /// With `normalize_advantages`: normalise within each skill code's rows
+    /// ([`Rollout::codes`]) instead of over the whole batch. Why: with a
+    /// learned, imbalanced `p(c)` a rare code's rows are a few percent of the
+    /// batch, and the batch's statistics (set by the common codes) then
+    /// scale its advantages, hence its share of the policy gradient.
+    pub advantages_per_code: bool,
     /// KL-adaptive learning rate.
     pub kl_schedule: KlSchedule,
     /// Hidden widths of the value network.
@@ -108,6 +114,7 @@ impl Default for PpoConfig {
             policy_lr: 3e-3,
             value_lr: 3e-3,
             normalize_advantages: true,
+            advantages_per_code: false,
             kl_schedule: KlSchedule::default(),
             value_hidden: vec![64, 64],
             policy: PolicyConfig::default(),
@@ -250,7 +257,11 @@ impl Ppo {
         let (inp, a) = (ro.input_dim(), ro.act_dim);
         let mut adv = ro.advantages.clone();
         if c.normalize_advantages {
-            normalize(&mut adv);
+            if c.advantages_per_code && ro.codes.len() == rows {
+                normalize_groups(&mut adv, &ro.codes);
+            } else {
+                normalize(&mut adv);
+            }
         }
         let mut stats = PpoStats {
             explained_variance: explained_variance(&ro.values, &ro.returns),
