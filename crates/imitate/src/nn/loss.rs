@@ -7,31 +7,36 @@
 /// `log(1 + exp(x))` without overflow.
 #[inline]
 pub fn softplus(x: f32) -> f32 {
-    x.max(0.0) + (-x.abs()).exp().ln_1p()
+    softplus_from(x, (-x.abs()).exp())
 }
 
 /// The logistic function.
 #[inline]
 pub fn sigmoid(x: f32) -> f32 {
-    if x >= 0.0 {
-        1.0 / (1.0 + (-x).exp())
-    } else {
-        let e = x.exp();
-        e / (1.0 + e)
-    }
+    sigmoid_from(x, (-x.abs()).exp())
 }
 
-/// `(softplus(x), sigmoid(x))` from one `exp(-|x|)`, the same bits as the
-/// two functions (each takes that exp on its own): BCE needs both per row.
+/// `(softplus(x), sigmoid(x))` from one `exp(-|x|)`: BCE needs both per row.
 #[inline]
 pub fn softplus_and_sigmoid(x: f32) -> (f32, f32) {
     let e = (-x.abs()).exp();
-    let sig = if x >= 0.0 {
+    (softplus_from(x, e), sigmoid_from(x, e))
+}
+
+/// softplus given `e = exp(-|x|)`.
+#[inline]
+fn softplus_from(x: f32, e: f32) -> f32 {
+    x.max(0.0) + e.ln_1p()
+}
+
+/// sigmoid given `e = exp(-|x|)` (`exp(-x)` for `x ≥ 0`, `exp(x)` below).
+#[inline]
+fn sigmoid_from(x: f32, e: f32) -> f32 {
+    if x >= 0.0 {
         1.0 / (1.0 + e)
     } else {
         e / (1.0 + e)
-    };
-    (x.max(0.0) + e.ln_1p(), sig)
+    }
 }
 
 /// Binary cross-entropy on logits `z: [n]` against targets `t: [n]` in [0, 1].
@@ -189,21 +194,36 @@ pub(crate) mod tests {
         }
     }
 
+    /// The shared `exp(-|x|)` gives the bits of the textbook forms (each
+    /// with its own exp, as these functions were written before).
     #[test]
     fn the_shared_exp_gives_the_bits_of_softplus_and_sigmoid() {
+        let softplus_ref = |x: f32| x.max(0.0) + (-x.abs()).exp().ln_1p();
+        let sigmoid_ref = |x: f32| {
+            if x >= 0.0 {
+                1.0 / (1.0 + (-x).exp())
+            } else {
+                let e = x.exp();
+                e / (1.0 + e)
+            }
+        };
+        let check = |v: f32| {
+            let (sp, sg) = softplus_and_sigmoid(v);
+            for (got, name) in [(sp, "pair softplus"), (softplus(v), "softplus")] {
+                assert_eq!(got.to_bits(), softplus_ref(v).to_bits(), "{name}({v})");
+            }
+            for (got, name) in [(sg, "pair sigmoid"), (sigmoid(v), "sigmoid")] {
+                assert_eq!(got.to_bits(), sigmoid_ref(v).to_bits(), "{name}({v})");
+            }
+        };
         let mut x = -40.0f32;
         while x < 40.0 {
-            for v in [x, -x, x * 1e-20] {
-                let (sp, sg) = softplus_and_sigmoid(v);
-                assert_eq!(sp.to_bits(), softplus(v).to_bits(), "softplus({v})");
-                assert_eq!(sg.to_bits(), sigmoid(v).to_bits(), "sigmoid({v})");
-            }
+            [x, -x, x * 1e-20].into_iter().for_each(check);
             x += 0.0137;
         }
-        for v in [0.0f32, -0.0, f32::MIN_POSITIVE, -f32::MAX, f32::MAX] {
-            assert_eq!(softplus_and_sigmoid(v).0.to_bits(), softplus(v).to_bits());
-            assert_eq!(softplus_and_sigmoid(v).1.to_bits(), sigmoid(v).to_bits());
-        }
+        [0.0f32, -0.0, f32::MIN_POSITIVE, -f32::MAX, f32::MAX]
+            .into_iter()
+            .for_each(check);
     }
 
     #[test]
