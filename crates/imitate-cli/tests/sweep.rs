@@ -54,6 +54,23 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     // Nothing left to do.
     let (ok, log) = imitate(d, &["sweep", "s.toml", "--dir", "sw"]);
     assert!(ok && log.contains("4 already done, 0 to run"), "{log}");
+    // A run of a part keeps the other cells' records, and a cell found done
+    // keeps the record of the run that trained it.
+    let (ok, log) = imitate(
+        d,
+        &["sweep", "s.toml", "--dir", "sw", "--cells", "*/gail/s1"],
+    );
+    assert!(ok && log.contains("1 cells, 1 already done"), "{log}");
+    let st = status(d);
+    assert_eq!(st["cells"].as_object().unwrap().len(), 4, "{st}");
+    assert_eq!(
+        st["cells"]["trajectory2d/base/ess-infogail/s0"]["attempts"], 1,
+        "{st}"
+    );
+    assert_eq!(
+        st["cells"]["trajectory2d/base/gail/s1"]["attempts"], 1,
+        "{st}"
+    );
     // A part of the grid by glob.
     let (ok, log) = imitate(
         d,

@@ -157,12 +157,27 @@ fn spawn(args: &[String], log: &Path) -> Result<Child> {
         .context("starting a cell")
 }
 
+/// Writes `sweep.json`: this run's cells over the records already there, so
+/// a run of a part (`--cells`) keeps the other cells' records, and a cell
+/// found done keeps the attempts and seconds of the run that trained it.
 fn write_status(dir: &Path, name: &str, status: &BTreeMap<String, CellStatus>) -> Result<()> {
-    let v = serde_json::json!({ "sweep": name, "cells": status });
-    imitate::files::write_atomic(
-        &dir.join("sweep.json"),
-        serde_json::to_string_pretty(&v)?.as_bytes(),
-    )?;
+    let path = dir.join("sweep.json");
+    let mut cells: serde_json::Map<String, serde_json::Value> = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("cells").and_then(|c| c.as_object()).cloned())
+        .unwrap_or_default();
+    for (id, s) in status {
+        let was_done = cells
+            .get(id)
+            .is_some_and(|old| old.get("status").and_then(|v| v.as_str()) == Some("done"));
+        if s.status == "done" && s.attempts == 0 && was_done {
+            continue;
+        }
+        cells.insert(id.clone(), serde_json::to_value(s)?);
+    }
+    let v = serde_json::json!({ "sweep": name, "cells": cells });
+    imitate::files::write_atomic(&path, serde_json::to_string_pretty(&v)?.as_bytes())?;
     Ok(())
 }
 

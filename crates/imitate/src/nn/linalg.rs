@@ -46,11 +46,16 @@ impl Precision {
     /// An error naming the `matmul` key unless this machine runs products
     /// at this precision.
     pub fn check(self) -> crate::Result<()> {
+        self.check_key("matmul")
+    }
+
+    /// [`Precision::check`] for a setting stored under another key.
+    pub fn check_key(self, key: &str) -> crate::Result<()> {
         if self.available() {
             return Ok(());
         }
         Err(crate::Error::config(
-            "matmul",
+            key,
             "\"bf16\" needs AMX-BF16 tiles (Intel Xeon Sapphire Rapids or later, on Linux), \
              which this machine lacks; use \"f32\"",
         ))

@@ -58,6 +58,11 @@ pub struct SacConfig {
     /// targets, their steps, their passes for the actor) run side by side.
     /// Results do not depend on it.
     pub threads: usize,
+    /// The products' number format: `f32`, or `bf16` on AMX tiles where the
+    /// CPU has them (see [`crate::nn::linalg::Precision`]). Why offer it: an
+    /// expert is judged by what it does, not by its bits, and on Humanoid
+    /// nearly all of a SAC step is 256-wide products.
+    pub matmul: crate::nn::linalg::Precision,
 }
 
 impl Default for SacConfig {
@@ -76,6 +81,7 @@ impl Default for SacConfig {
             init_alpha: 1.0,
             resume_every: 50_000,
             threads: 2,
+            matmul: Default::default(),
         }
     }
 }
@@ -90,6 +96,7 @@ impl SacConfig {
         crate::error::within("sac.gamma", self.gamma as f64, 0.0, 1.0)?;
         crate::error::within("sac.tau", self.tau as f64, 0.0, 1.0)?;
         crate::error::at_least("sac.buffer", self.buffer, self.batch)?;
+        self.matmul.check_key("sac.matmul")?;
         crate::error::positive("sac.init_alpha", self.init_alpha as f64)
     }
 }
@@ -754,6 +761,7 @@ pub fn train_sac(
     on_progress: &mut dyn FnMut(&SacProgress),
     resume: Option<SacResume>,
 ) -> Result<Sac> {
+    let _precision = crate::nn::linalg::scoped_precision(cfg.matmul)?;
     let spec = env.spec().clone();
     let (d, a) = (spec.obs_dim, spec.act_dim);
     let mut rng = crate::rng::seeded(seed);
@@ -1005,6 +1013,37 @@ mod tests {
         let ret = greedy_return(&mut sac, &mut env);
         eprintln!("returns while training {log:?}; deterministic {ret}");
         assert!(ret > -4.0, "deterministic return {ret}; training {log:?}");
+    }
+
+    /// `sac.matmul = "bf16"` reaches the kernels (other bits than f32) and
+    /// still learns the toy task; without AMX it is refused naming the key.
+    #[test]
+    fn sac_at_bf16_products_learns_the_toy_task_too() {
+        use crate::nn::linalg::Precision;
+        let mut env = Line::new();
+        let cfg = SacConfig {
+            matmul: Precision::Bf16,
+            ..line_config()
+        };
+        if !Precision::Bf16.available() {
+            let e = train_sac(&mut env, 0, &cfg, 600, 1, 1.0, &mut |_| {}, None)
+                .err()
+                .expect("bf16 refused without AMX")
+                .to_string();
+            assert!(e.contains("sac.matmul") && e.contains("AMX"), "{e}");
+            return;
+        }
+        let params = |sac: &Sac| {
+            let mut st = crate::nn::TensorStore::default();
+            sac.save_into(&mut st);
+            st.tensors
+        };
+        let f32_run = train_sac(&mut env, 0, &line_config(), 600, 1, 1.0, &mut |_| {}, None);
+        let bf16_run = train_sac(&mut env, 0, &cfg, 600, 1, 1.0, &mut |_| {}, None);
+        assert_ne!(params(&f32_run.unwrap()), params(&bf16_run.unwrap()));
+        let mut sac = train_sac(&mut env, 0, &cfg, 3000, 1, 1.0, &mut |_| {}, None).unwrap();
+        let ret = greedy_return(&mut sac, &mut env);
+        assert!(ret > -4.0, "deterministic return at bf16 {ret}");
     }
 
     #[test]
