@@ -534,6 +534,29 @@ fn uniform_mix_reaches_the_skill_distribution_and_trains() {
     );
 }
 
+/// `method.encoder_code_weights` reaches `D`'s loss (other GAN losses than
+/// without it, from the first iteration on, where the rollout's codes follow
+/// the initial uniform `p(c)` but `Q^c` does not yet split the expert rows
+/// evenly) and trains to finite metrics.
+#[test]
+fn encoder_code_weights_reach_the_discriminators_loss() {
+    let d = demos();
+    let run = |on: bool| {
+        let mut cfg = tiny("ess-infogail", 0);
+        cfg.set("method.encoder_code_weights", on).unwrap();
+        let mut losses = Vec::new();
+        train(&cfg, &make_env, &d, None, None, &mut |p| {
+            losses.push(p.record.disc.gan_loss);
+            Ok(())
+        })
+        .unwrap();
+        losses
+    };
+    let (off, on) = (run(false), run(true));
+    assert!(on.iter().all(|l| l.is_finite()), "{on:?}");
+    assert_ne!(off[0], on[0], "the weights changed nothing");
+}
+
 /// `matmul = "bf16"` (AMX tiles) learns what f32 products learn: the same
 /// bar as Ess-InfoGAIL's at f32 above, with other bits (the setting reaches
 /// the kernels). Where the CPU has no AMX, the run is refused naming the key.

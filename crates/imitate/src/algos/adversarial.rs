@@ -133,6 +133,13 @@ impl AdversarialTrainer {
         let log_prior: Vec<f32> = latent.probs().iter().map(|p| p.max(1e-12).ln()).collect();
         // p(c)/q(c) per code when some episodes drew their code off p(c).
         let code_weight = (latent.uniform_mix > 0.0).then(|| latent.off_prior_weights());
+        // With encoder weights: the rollout's share of each code, q(j).
+        let encoder_weights = parts.encoder_code_weights && disc.qc.is_some();
+        let rollout_share = if encoder_weights {
+            crate::rl::latent::code_shares(codes, k)
+        } else {
+            Vec::new()
+        };
         let mut stats = DiscStats::default();
         let mut pbar = vec![0.0f32; if disc.qc.is_some() { k } else { 0 }];
         let mut probs = vec![0.0f32; b * k];
@@ -142,7 +149,7 @@ impl AdversarialTrainer {
         let mut gp = PenaltyPass::default();
         let (mut x, mut aux_x) = (Vec::new(), Vec::new());
         let (mut idx_pi, mut idx_u, mut idx_l) = (Vec::new(), Vec::new(), Vec::new());
-        for _ in 0..cfg.updates {
+        for update in 0..cfg.updates {
             // x: [policy b | expert b | labeled b?, w]
             draw_rows(rows, b, rng, &mut idx_pi);
             draw_rows(ex.n_unl, b, rng, &mut idx_u);
@@ -161,7 +168,7 @@ impl AdversarialTrainer {
             gather_rows(&sources, w, self.threads, &mut x);
             pass.forward(disc, &x, n, self.threads);
             let step_codes: Vec<usize> = idx_pi.iter().map(|&r| codes[r]).collect();
-            let pi_weight: Vec<f32> = match &code_weight {
+            let mut pi_weight: Vec<f32> = match &code_weight {
                 Some(w) => step_codes.iter().map(|&c| w[c]).collect(),
                 None => Vec::new(),
             };
@@ -199,6 +206,13 @@ impl AdversarialTrainer {
                     }
                 },
             );
+            if encoder_weights {
+                // p̄ so far: the mean of Q^c's posteriors over this phase's expert batches.
+                let scale = cfg.updates as f32 / (update + 1) as f32;
+                let target: Vec<f32> = pbar.iter().map(|p| p * scale).collect();
+                let w = crate::rl::latent::share_ratio(&target, &rollout_share);
+                pi_weight = step_codes.iter().map(|&c| w[c]).collect();
+            }
             grads.zero();
             let mut step = DiscStep {
                 disc,

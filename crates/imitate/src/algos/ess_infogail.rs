@@ -59,6 +59,15 @@ pub struct EssInfoGailConfig {
     /// back to the learned mixture and `p(c)` learns from the others only
     /// ([`crate::rl::LatentSpace::uniform_mix`]).
     pub uniform_mix: f32,
+    /// Weight each policy row of code `j` in `D`'s loss by `p̄(j) / q(j)`:
+    /// `p̄` is `Q^c`'s mean posterior on the unlabeled expert rows (the
+    /// estimated share of each mode in the demonstrations), `q` the share of
+    /// code `j` in the rollout. Why: `D` compares the policy's mixture with
+    /// the demonstrations'; where the learned `p(c)` gives a rare mode three
+    /// times its share (Walker2d balance: 0.12 against 0.04), that mode's
+    /// behaviour is over-represented on the policy side and `D` learns to
+    /// call it fake. Off (the paper's): rows weigh 1, or `p/q` with `uniform_mix`.
+    pub encoder_code_weights: bool,
     /// Width of the shifting variable ε.
     pub eps_dim: usize,
     /// Weight of the `Q^ε` L1 regression on policy data.
@@ -92,6 +101,7 @@ impl Default for EssInfoGailConfig {
             prior_first_epoch_only: true,
             prior_from_rim: true,
             uniform_mix: 0.0,
+            encoder_code_weights: false,
             eps_dim: 1,
             eps_coef: 1.0,
             eps_reward_coef: 0.1,
@@ -191,6 +201,7 @@ impl Method for EssInfoGail {
             } else {
                 0.0
             },
+            encoder_code_weights: c.encoder_code_weights,
             ..Parts::GAIL
         }
     }

@@ -69,6 +69,10 @@ pub struct Parts {
     /// Share of episodes whose code comes from the uniform `p(c)` instead of
     /// the learned one ([`crate::rl::LatentSpace::uniform_mix`]).
     pub uniform_mix: f32,
+    /// `D` weighs policy rows by the encoder's estimate of the
+    /// demonstrations' code shares over the rollout's (see
+    /// [`super::ess_infogail::EssInfoGailConfig::encoder_code_weights`]).
+    pub encoder_code_weights: bool,
 }
 
 impl Parts {
@@ -84,6 +88,7 @@ impl Parts {
         real_side: RealSide::Unlabeled,
         entropy_bonus: 0.0,
         uniform_mix: 0.0,
+        encoder_code_weights: false,
     };
 }
 

@@ -178,6 +178,37 @@ pub fn gumbel_softmax_backward(c: &[f32], p: &[f32], dc: &[f32], tau: f32, dthet
     }
 }
 
+/// The share of each of `k` codes among `codes` (`[k]`, summing to 1; all
+/// zero for no codes).
+pub fn code_shares(codes: &[usize], k: usize) -> Vec<f32> {
+    let mut n = vec![0usize; k];
+    codes.iter().for_each(|&c| n[c] += 1);
+    let total = codes.len().max(1) as f32;
+    n.iter().map(|&c| c as f32 / total).collect()
+}
+
+/// Importance weights `w[j] = target[j] / share[j]` that turn an average
+/// over rows whose codes have the shares `share` into one over `target`,
+/// capped at [`MAX_CODE_WEIGHT`] (a code the encoder believes common but
+/// the rollout barely drew would otherwise carry a few rows at a huge
+/// weight); 1 for a code with no rows.
+pub fn share_ratio(target: &[f32], share: &[f32]) -> Vec<f32> {
+    target
+        .iter()
+        .zip(share)
+        .map(|(&t, &s)| {
+            if s > 0.0 {
+                (t / s).min(MAX_CODE_WEIGHT)
+            } else {
+                1.0
+            }
+        })
+        .collect()
+}
+
+/// The cap of [`share_ratio`]'s weights.
+pub const MAX_CODE_WEIGHT: f32 = 10.0;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -262,5 +293,22 @@ mod tests {
                 "{counts:?} vs {p:?}"
             );
         }
+    }
+
+    #[test]
+    fn share_weights_turn_the_rollouts_mixture_into_the_target() {
+        let codes = [0, 0, 0, 1, 2, 2, 0, 0];
+        let share = code_shares(&codes, 4);
+        assert_eq!(share, vec![5.0 / 8.0, 1.0 / 8.0, 2.0 / 8.0, 0.0]);
+        let target = [0.5, 0.4, 0.1, 0.0];
+        let w = share_ratio(&target, &share);
+        // Each code's rows, weighted, carry the target's share of the total.
+        for j in 0..3 {
+            assert!((share[j] * w[j] - target[j]).abs() < 1e-6, "{w:?}");
+        }
+        assert_eq!(w[3], 1.0, "a code without rows");
+        // A code the target makes 50 times its share is capped.
+        let w = share_ratio(&[0.5, 0.5], &[0.99, 0.01]);
+        assert_eq!(w[1], MAX_CODE_WEIGHT);
     }
 }
