@@ -309,13 +309,26 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
     );
     let kb = std::fs::metadata(&point).unwrap().len() / 1024;
     assert!(kb < 200, "resume point of {kb} KiB");
+    // Resumed on one thread (it started on the default two): the one setting
+    // a resume may change, since results do not depend on it.
     let (ok, log) = imitate(
         d,
-        &["expert", "--mode", "2", "--out", "sac", "--resume", "-q"],
+        &[
+            "expert",
+            "--mode",
+            "2",
+            "--out",
+            "sac",
+            "--resume",
+            "--threads",
+            "1",
+            "-q",
+        ],
     );
     assert!(ok, "{log}");
     assert!(d.join("sac/mode-2.safetensors").exists() && !point.exists());
     let rec = imitate::rl::expert::read_record(&d.join("sac"), 2).unwrap();
     assert_eq!(rec.config.algo, imitate::rl::expert::ExpertAlgo::Sac);
+    assert_eq!(rec.config.sac.threads, 1);
     assert!(rec.eval_length > 0.0 && rec.train_seconds > 0.0);
 }

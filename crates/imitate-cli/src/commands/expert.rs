@@ -42,6 +42,11 @@ pub struct Args {
     /// iterations), with the settings and seed it started with.
     #[arg(long, conflicts_with_all = ["set", "env_steps", "seed", "force", "eval_only", "algo"])]
     pub resume: bool,
+    /// Threads of a SAC gradient step (`sac.threads`). Results do not depend
+    /// on it, so unlike the other settings it may change on --resume (e.g.
+    /// 1 beside a sweep, 2 once the machine is free).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 fn describe(goal: Option<f64>, pos: Option<[f64; 2]>) -> String {
@@ -63,6 +68,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         imitate::experiment::overrides::apply(&ExpertConfig::default(), &sets)?;
     if let Some(n) = a.env_steps {
         cfg.total_env_steps = n;
+    }
+    if let Some(t) = a.threads {
+        cfg.sac.threads = t;
     }
     cfg.validate()?;
     let make = imitate::env::factory(&a.env.env, &super::env_params(&a.env.env_param)?)?;
@@ -120,7 +128,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         ));
     };
     let rec = if a.resume {
-        imitate::rl::expert::resume_expert(&*make, a.mode, &dir, &mut on_iter)?
+        imitate::rl::expert::resume_expert(&*make, a.mode, &dir, a.threads, &mut on_iter)?
     } else {
         train_expert(&*make, a.mode, &cfg, a.seed, &dir, a.force, &mut on_iter)?
     };

@@ -388,12 +388,14 @@ pub fn resume_path(dir: &Path, mode: usize) -> PathBuf {
 }
 
 /// Continues the interrupted training of `mode`'s expert in `dir` from its
-/// resume point, with the settings and seed it was started with; it ends bit
-/// for bit as the uninterrupted training would have.
+/// resume point, with the settings and seed it was started with (but for
+/// `sac_threads`, if given: SAC's results do not depend on its threads); a
+/// PPO training ends bit for bit as the uninterrupted one would have.
 pub fn resume_expert(
     make_env: &dyn Fn() -> Result<Box<dyn Env>>,
     mode: usize,
     dir: &Path,
+    sac_threads: Option<usize>,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
 ) -> Result<ExpertRecord> {
     let p = resume_path(dir, mode);
@@ -407,7 +409,10 @@ pub fn resume_expert(
         ));
     }
     let st = TensorStore::load(&p)?;
-    let config: ExpertConfig = st.get_json("expert.config")?;
+    let mut config: ExpertConfig = st.get_json("expert.config")?;
+    if let Some(t) = sac_threads {
+        config.sac.threads = t;
+    }
     let seed: u64 = st.get_json("expert.seed")?;
     train_by_algo(make_env, mode, &config, seed, dir, on_iter, Some(&st))
 }
