@@ -134,8 +134,8 @@ impl AdversarialTrainer {
         // p(c)/q(c) per code when some episodes drew their code off p(c).
         let code_weight = (latent.uniform_mix > 0.0).then(|| latent.off_prior_weights());
         // With encoder weights: the rollout's share of each code, q(j).
-        let encoder_weights = parts.encoder_code_weights && disc.qc.is_some();
-        let rollout_share = if encoder_weights {
+        let encoder_weights = parts.encoder_code_weights.filter(|_| disc.qc.is_some());
+        let rollout_share = if encoder_weights.is_some() {
             crate::rl::latent::code_shares(codes, k)
         } else {
             Vec::new()
@@ -206,11 +206,11 @@ impl AdversarialTrainer {
                     }
                 },
             );
-            if encoder_weights {
+            if let Some(max) = encoder_weights {
                 // p̄ so far: the mean of Q^c's posteriors over this phase's expert batches.
                 let scale = cfg.updates as f32 / (update + 1) as f32;
                 let target: Vec<f32> = pbar.iter().map(|p| p * scale).collect();
-                let w = crate::rl::latent::share_ratio(&target, &rollout_share);
+                let w = crate::rl::latent::share_ratio(&target, &rollout_share, max);
                 pi_weight = step_codes.iter().map(|&c| w[c]).collect();
             }
             grads.zero();

@@ -68,6 +68,9 @@ pub struct EssInfoGailConfig {
     /// behaviour is over-represented on the policy side and `D` learns to
     /// call it fake. Off (the paper's): rows weigh 1, or `p/q` with `uniform_mix`.
     pub encoder_code_weights: bool,
+    /// The largest of those weights (1: only codes the rollout
+    /// over-represents are weighted down).
+    pub encoder_code_weight_max: f32,
     /// Width of the shifting variable ε.
     pub eps_dim: usize,
     /// Weight of the `Q^ε` L1 regression on policy data.
@@ -102,6 +105,7 @@ impl Default for EssInfoGailConfig {
             prior_from_rim: true,
             uniform_mix: 0.0,
             encoder_code_weights: false,
+            encoder_code_weight_max: crate::rl::latent::MAX_CODE_WEIGHT,
             eps_dim: 1,
             eps_coef: 1.0,
             eps_reward_coef: 0.1,
@@ -155,6 +159,10 @@ impl MethodConfig for EssInfoGailConfig {
                 format!("{}: must be in [0, 1)", self.uniform_mix),
             ));
         }
+        positive(
+            "method.encoder_code_weight_max",
+            self.encoder_code_weight_max as f64,
+        )?;
         weights(&[
             ("task_reward_coef", self.task_reward_coef),
             ("eps_coef", self.eps_coef),
@@ -201,7 +209,7 @@ impl Method for EssInfoGail {
             } else {
                 0.0
             },
-            encoder_code_weights: c.encoder_code_weights,
+            encoder_code_weights: c.encoder_code_weights.then_some(c.encoder_code_weight_max),
             ..Parts::GAIL
         }
     }

@@ -70,9 +70,9 @@ pub struct Parts {
     /// the learned one ([`crate::rl::LatentSpace::uniform_mix`]).
     pub uniform_mix: f32,
     /// `D` weighs policy rows by the encoder's estimate of the
-    /// demonstrations' code shares over the rollout's (see
+    /// demonstrations' code shares over the rollout's, at most this (see
     /// [`super::ess_infogail::EssInfoGailConfig::encoder_code_weights`]).
-    pub encoder_code_weights: bool,
+    pub encoder_code_weights: Option<f32>,
 }
 
 impl Parts {
@@ -88,7 +88,7 @@ impl Parts {
         real_side: RealSide::Unlabeled,
         entropy_bonus: 0.0,
         uniform_mix: 0.0,
-        encoder_code_weights: false,
+        encoder_code_weights: None,
     };
 }
 

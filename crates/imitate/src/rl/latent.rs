@@ -189,24 +189,18 @@ pub fn code_shares(codes: &[usize], k: usize) -> Vec<f32> {
 
 /// Importance weights `w[j] = target[j] / share[j]` that turn an average
 /// over rows whose codes have the shares `share` into one over `target`,
-/// capped at [`MAX_CODE_WEIGHT`] (a code the encoder believes common but
-/// the rollout barely drew would otherwise carry a few rows at a huge
-/// weight); 1 for a code with no rows.
-pub fn share_ratio(target: &[f32], share: &[f32]) -> Vec<f32> {
+/// capped at `max` (a code the encoder believes common but the rollout
+/// barely drew would otherwise carry a few rows at a huge weight; default
+/// [`MAX_CODE_WEIGHT`]); 1 for a code with no rows.
+pub fn share_ratio(target: &[f32], share: &[f32], max: f32) -> Vec<f32> {
     target
         .iter()
         .zip(share)
-        .map(|(&t, &s)| {
-            if s > 0.0 {
-                (t / s).min(MAX_CODE_WEIGHT)
-            } else {
-                1.0
-            }
-        })
+        .map(|(&t, &s)| if s > 0.0 { (t / s).min(max) } else { 1.0 })
         .collect()
 }
 
-/// The cap of [`share_ratio`]'s weights.
+/// The default cap of [`share_ratio`]'s weights.
 pub const MAX_CODE_WEIGHT: f32 = 10.0;
 
 #[cfg(test)]
@@ -301,14 +295,17 @@ mod tests {
         let share = code_shares(&codes, 4);
         assert_eq!(share, vec![5.0 / 8.0, 1.0 / 8.0, 2.0 / 8.0, 0.0]);
         let target = [0.5, 0.4, 0.1, 0.0];
-        let w = share_ratio(&target, &share);
+        let w = share_ratio(&target, &share, MAX_CODE_WEIGHT);
         // Each code's rows, weighted, carry the target's share of the total.
         for j in 0..3 {
             assert!((share[j] * w[j] - target[j]).abs() < 1e-6, "{w:?}");
         }
         assert_eq!(w[3], 1.0, "a code without rows");
         // A code the target makes 50 times its share is capped.
-        let w = share_ratio(&[0.5, 0.5], &[0.99, 0.01]);
+        let w = share_ratio(&[0.5, 0.5], &[0.99, 0.01], MAX_CODE_WEIGHT);
         assert_eq!(w[1], MAX_CODE_WEIGHT);
+        // Capped at 1, only the over-represented code moves.
+        let w = share_ratio(&[0.5, 0.5], &[0.8, 0.2], 1.0);
+        assert_eq!(w, vec![0.625, 1.0]);
     }
 }
