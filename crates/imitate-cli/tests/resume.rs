@@ -289,6 +289,8 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
         "sac.learning_starts=300",
         "--set",
         "sac.resume_every=600",
+        "--set",
+        "sac.refill_steps=300",
     ];
     let point = d.join("sac/mode-2.resume.safetensors");
     let mut child = Command::new(env!("CARGO_BIN_EXE_imitate"))

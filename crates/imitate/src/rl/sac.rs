@@ -54,6 +54,14 @@ pub struct SacConfig {
     pub init_alpha: f32,
     /// Write a resume point every this many env steps (0: never).
     pub resume_every: usize,
+    /// On a resume, env steps the actor collects into the empty replay
+    /// buffer before gradient steps start again (at least `learning_starts`,
+    /// at most `buffer`). A resumed training loses ground for a while
+    /// either way, its buffer holding only the current policy's data:
+    /// Humanoid balance resumed at 425k steps fell from 3.6 to 0.55 return
+    /// per step within 10k gradient steps after a 10k refill, and from 4.4
+    /// to 0.79 after a 100k one (back at 2.6 after 25k).
+    pub refill_steps: usize,
     /// Threads of a gradient step: with 2 or more the twin critics (their
     /// targets, their steps, their passes for the actor) run side by side.
     /// Results do not depend on it.
@@ -80,6 +88,7 @@ impl Default for SacConfig {
             target_entropy: None,
             init_alpha: 1.0,
             resume_every: 50_000,
+            refill_steps: 10_000,
             threads: 2,
             matmul: Default::default(),
         }
@@ -737,7 +746,7 @@ pub struct SacProgress {
 /// Resume points of [`train_sac`]: small (networks, optimisers, random
 /// state, counters; not the replay buffer), so they can be committed and a
 /// training continued on another machine. A continued run first refills its
-/// buffer with `learning_starts` steps of the current policy, then updates
+/// buffer with `refill_steps` steps of the current policy, then updates
 /// again: it does not end bit for bit as the uninterrupted one would.
 pub struct SacResume<'a> {
     /// A resume point to continue from.
@@ -790,7 +799,8 @@ pub fn train_sac(
                 ),
             ));
         }
-        refill_until = first + cfg.learning_starts.max(cfg.batch);
+        let refill = cfg.refill_steps.min(cfg.buffer).max(cfg.learning_starts);
+        refill_until = first + refill.max(cfg.batch);
     }
     env.reset(crate::rng::child_seed(seed, episode), Some(mode), &mut obs);
     let mut stats = SacStats::default();
@@ -960,6 +970,7 @@ mod tests {
             batch: 64,
             start_steps: 300,
             learning_starts: 300,
+            refill_steps: 300,
             lr: 1e-3,
             ..SacConfig::default()
         }
