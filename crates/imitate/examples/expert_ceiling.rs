@@ -35,7 +35,7 @@ fn main() -> imitate::Result<()> {
         let mut counts = vec![vec![0.0; k]; k];
         let mut rng = seeded(3);
         let (mut obs, mut act) = (vec![0.0; spec.obs_dim], vec![0.0; spec.act_dim]);
-        for j in 0..k {
+        for (j, row) in counts.iter_mut().enumerate() {
             for e in 0..17 {
                 env.reset(e, Some(j), &mut obs);
                 loop {
@@ -43,7 +43,7 @@ fn main() -> imitate::Result<()> {
                     let r = env.step(&act, &mut obs);
                     let mut x = obs.clone();
                     x.extend_from_slice(&act);
-                    counts[j][clf.predict(&x)[0]] += 1.0;
+                    row[clf.predict(&x)[0]] += 1.0;
                     if r.done() {
                         break;
                     }

@@ -690,6 +690,8 @@ mod tests {
         let mut dx = vec![0.0; x.len()];
         mlp.backward(&mut cache, &coef, &mut grads, Some(&mut dx));
         let mut worst = 0.0f64;
+        // By index: each step moves one parameter and runs the net with it.
+        #[allow(clippy::needless_range_loop)]
         for i in 0..mlp.params.len() {
             let orig = mlp.params[i];
             mlp.params[i] = orig + h;
