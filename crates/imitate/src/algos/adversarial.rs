@@ -131,7 +131,8 @@ impl AdversarialTrainer {
         let e = disc.qe.as_ref().map_or(0, |m| m.output_dim());
         let labeled = parts.labeled_batch && !ex.lab_y.is_empty();
         let log_prior: Vec<f32> = latent.probs().iter().map(|p| p.max(1e-12).ln()).collect();
-        // p(c)/q(c) per code when some episodes drew their code off p(c).
+        // p(c)/q(c) per code when some episodes drew their code off p(c)
+        // (encoder weights, if on, take their place).
         let code_weight = (latent.uniform_mix > 0.0).then(|| latent.off_prior_weights());
         // With encoder weights: the rollout's share of each code, q(j).
         let encoder_weights = parts.encoder_code_weights.filter(|_| disc.qc.is_some());
@@ -168,10 +169,6 @@ impl AdversarialTrainer {
             gather_rows(&sources, w, self.threads, &mut x);
             pass.forward(disc, &x, n, self.threads);
             let step_codes: Vec<usize> = idx_pi.iter().map(|&r| codes[r]).collect();
-            let mut pi_weight: Vec<f32> = match &code_weight {
-                Some(w) => step_codes.iter().map(|&c| w[c]).collect(),
-                None => Vec::new(),
-            };
             let mut dd = vec![0.0f32; n];
             let mut dqc = vec![0.0f32; if disc.qc.is_some() { n * k } else { 0 }];
             let mut dqe = vec![0.0f32; n * e];
@@ -206,13 +203,17 @@ impl AdversarialTrainer {
                     }
                 },
             );
-            if let Some(max) = encoder_weights {
-                // p̄ so far: the mean of Q^c's posteriors over this phase's expert batches.
-                let scale = cfg.updates as f32 / (update + 1) as f32;
-                let target: Vec<f32> = pbar.iter().map(|p| p * scale).collect();
-                let w = crate::rl::latent::share_ratio(&target, &rollout_share, max);
-                pi_weight = step_codes.iter().map(|&c| w[c]).collect();
-            }
+            let pi_weight: Vec<f32> = match (encoder_weights, &code_weight) {
+                (Some(max), _) => {
+                    // p̄ so far: the mean of Q^c's posteriors over this phase's expert batches.
+                    let scale = cfg.updates as f32 / (update + 1) as f32;
+                    let target: Vec<f32> = pbar.iter().map(|p| p * scale).collect();
+                    let w = crate::rl::latent::share_ratio(&target, &rollout_share, max);
+                    step_codes.iter().map(|&c| w[c]).collect()
+                }
+                (None, Some(w)) => step_codes.iter().map(|&c| w[c]).collect(),
+                (None, None) => Vec::new(),
+            };
             grads.zero();
             let mut step = DiscStep {
                 disc,
