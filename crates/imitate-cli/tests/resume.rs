@@ -311,8 +311,26 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
     );
     let kb = std::fs::metadata(&point).unwrap().len() / 1024;
     assert!(kb < 200, "resume point of {kb} KiB");
-    // Resumed on one thread (it started on the default two): the one setting
-    // a resume may change, since results do not depend on it.
+    // A setting that changes what is learned cannot change on a resume.
+    let (ok, log) = imitate(
+        d,
+        &[
+            "expert",
+            "--mode",
+            "2",
+            "--out",
+            "sac",
+            "--resume",
+            "--set",
+            "sac.lr=0.1",
+        ],
+    );
+    assert!(
+        !ok && log.contains("`sac.lr` cannot change on a resume"),
+        "{log}"
+    );
+    // Resumed on one thread (it started on the default two: results do not
+    // depend on it), with a longer refill of the lost replay buffer.
     let (ok, log) = imitate(
         d,
         &[
@@ -324,6 +342,8 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
             "--resume",
             "--threads",
             "1",
+            "--set",
+            "sac.refill_steps=400",
             "-q",
         ],
     );
@@ -332,5 +352,6 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
     let rec = imitate::rl::expert::read_record(&d.join("sac"), 2).unwrap();
     assert_eq!(rec.config.algo, imitate::rl::expert::ExpertAlgo::Sac);
     assert_eq!(rec.config.sac.threads, 1);
+    assert_eq!(rec.config.sac.refill_steps, 400);
     assert!(rec.eval_length > 0.0 && rec.train_seconds > 0.0);
 }

@@ -40,7 +40,9 @@ pub struct Args {
     /// Continue the interrupted training of --mode from its resume point
     /// (OUT/mode-K.resume.safetensors, written every `resume_every`
     /// iterations), with the settings and seed it started with.
-    #[arg(long, conflicts_with_all = ["set", "env_steps", "seed", "force", "eval_only", "algo"])]
+    /// Only the settings that shape how it restarts may change then
+    /// (`--set sac.refill_steps=N`, and `--threads`).
+    #[arg(long, conflicts_with_all = ["env_steps", "seed", "force", "eval_only", "algo"])]
     pub resume: bool,
     /// Threads of a SAC gradient step (`sac.threads`). Results do not depend
     /// on it, so unlike the other settings it may change on --resume (e.g.
@@ -122,13 +124,22 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let mut on_iter = |p: &imitate::rl::sanity::TaskRewardProgress| {
         pb.set_position(p.iteration as u64 + 1);
         pb.set_message(format!("reward/step {:.3}", p.mean_eval_reward));
+        let diagnostics = match &p.sac {
+            Some(s) => format!(
+                "critic_loss {:.4} actor_loss {:.3} alpha {:.5} entropy {:.3}",
+                s.critic_loss, s.actor_loss, s.alpha, s.entropy
+            ),
+            None => format!("kl {:.4}", p.ppo.approx_kl),
+        };
         ui.detail(format!(
-            "iter {} steps {} eval_reward/step {:.4} kl {:.4}",
-            p.iteration, p.env_steps, p.mean_eval_reward, p.ppo.approx_kl
+            "iter {} steps {} eval_reward/step {:.4} {diagnostics}",
+            p.iteration, p.env_steps, p.mean_eval_reward
         ));
     };
     let rec = if a.resume {
-        imitate::rl::expert::resume_expert(&*make, a.mode, &dir, a.threads, &mut on_iter)?
+        let mut changes = a.set.clone();
+        changes.extend(a.threads.map(|t| format!("sac.threads={t}")));
+        imitate::rl::expert::resume_expert(&*make, a.mode, &dir, &changes, &mut on_iter)?
     } else {
         train_expert(&*make, a.mode, &cfg, a.seed, &dir, a.force, &mut on_iter)?
     };

@@ -346,6 +346,7 @@ fn train_sac_expert(
                 env_steps: p.env_steps,
                 mean_eval_reward: per_step,
                 ppo: Default::default(),
+                sac: Some(p.stats),
             });
         },
         Some(super::sac::SacResume {
@@ -387,17 +388,33 @@ pub fn resume_path(dir: &Path, mode: usize) -> PathBuf {
     dir.join(format!("mode-{mode}.resume.safetensors"))
 }
 
+/// The settings `--resume` may change: the threads (results do not depend
+/// on them) and how long SAC refills its lost replay buffer.
+pub const RESUME_SETTINGS: [&str; 2] = ["sac.threads", "sac.refill_steps"];
+
 /// Continues the interrupted training of `mode`'s expert in `dir` from its
-/// resume point, with the settings and seed it was started with (but for
-/// `sac_threads`, if given: SAC's results do not depend on its threads); a
-/// PPO training ends bit for bit as the uninterrupted one would have.
+/// resume point, with the settings and seed it was started with but for
+/// `changes` (`KEY=VALUE`, only keys of [`RESUME_SETTINGS`]); a PPO training
+/// ends bit for bit as the uninterrupted one would have.
 pub fn resume_expert(
     make_env: &dyn Fn() -> Result<Box<dyn Env>>,
     mode: usize,
     dir: &Path,
-    sac_threads: Option<usize>,
+    changes: &[String],
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
 ) -> Result<ExpertRecord> {
+    for c in changes {
+        let (key, _) = crate::experiment::overrides::parse_assignment(c)?;
+        if !RESUME_SETTINGS.contains(&key.as_str()) {
+            return Err(Error::config(
+                "resume",
+                format!(
+                    "`{key}` cannot change on a resume (the training continues with the settings it started with); these can: {}",
+                    RESUME_SETTINGS.join(", ")
+                ),
+            ));
+        }
+    }
     let p = resume_path(dir, mode);
     if !p.exists() {
         return Err(Error::config(
@@ -409,10 +426,8 @@ pub fn resume_expert(
         ));
     }
     let st = TensorStore::load(&p)?;
-    let mut config: ExpertConfig = st.get_json("expert.config")?;
-    if let Some(t) = sac_threads {
-        config.sac.threads = t;
-    }
+    let stored: ExpertConfig = st.get_json("expert.config")?;
+    let config = crate::experiment::overrides::apply(&stored, changes)?;
     let seed: u64 = st.get_json("expert.seed")?;
     train_by_algo(make_env, mode, &config, seed, dir, on_iter, Some(&st))
 }

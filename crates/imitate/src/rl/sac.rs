@@ -60,7 +60,13 @@ pub struct SacConfig {
     /// either way, its buffer holding only the current policy's data:
     /// Humanoid balance resumed at 425k steps fell from 3.6 to 0.55 return
     /// per step within 10k gradient steps after a 10k refill, and from 4.4
-    /// to 0.79 after a 100k one (back at 2.6 after 25k).
+    /// to 0.79 after a 100k one (back at 2.6 after 25k). Resumed at 800k it
+    /// fell from 3.5 to 1.0 within the first 1-2k gradient steps, as the
+    /// policy's entropy dropped from −14 to −20 (target −17): the critics
+    /// fitted to one policy's actions alone are sharper around them. Tried
+    /// and dropped: 5-20k critic-only steps first (with the actor's Adam
+    /// moments following at learning rate 0), and Gaussian noise of 0.3 on
+    /// the refill's actions; neither kept the return.
     pub refill_steps: usize,
     /// Threads of a gradient step: with 2 or more the twin critics (their
     /// targets, their steps, their passes for the actor) run side by side.
@@ -251,7 +257,7 @@ fn half(b: usize) -> usize {
 }
 
 /// What one gradient step measured.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct SacStats {
     /// Mean squared TD error of the first critic.
     pub critic_loss: f32,

@@ -20,6 +20,8 @@ pub struct TaskRewardProgress {
     pub mean_eval_reward: f32,
     /// PPO diagnostics.
     pub ppo: PpoStats,
+    /// SAC's last gradient step, when SAC trains.
+    pub sac: Option<super::sac::SacStats>,
 }
 
 use serde::Serialize;
@@ -116,6 +118,7 @@ pub fn train_on_task_reward_from(
             env_steps: (it + 1) * ro.len(),
             mean_eval_reward: mean,
             ppo: stats,
+            sac: None,
         });
         if let Some(r) = resume
             .as_mut()
