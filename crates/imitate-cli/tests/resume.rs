@@ -311,42 +311,20 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
     );
     let kb = std::fs::metadata(&point).unwrap().len() / 1024;
     assert!(kb < 200, "resume point of {kb} KiB");
+    let resume = |extra: &[&str]| {
+        let mut args = vec!["expert", "--mode", "2", "--out", "sac", "--resume", "-q"];
+        args.extend_from_slice(extra);
+        imitate(d, &args)
+    };
     // A setting that changes what is learned cannot change on a resume.
-    let (ok, log) = imitate(
-        d,
-        &[
-            "expert",
-            "--mode",
-            "2",
-            "--out",
-            "sac",
-            "--resume",
-            "--set",
-            "sac.lr=0.1",
-        ],
-    );
+    let (ok, log) = resume(&["--set", "sac.lr=0.1"]);
     assert!(
         !ok && log.contains("`sac.lr` cannot change on a resume"),
         "{log}"
     );
     // Resumed on one thread (it started on the default two: results do not
     // depend on it), with a longer refill of the lost replay buffer.
-    let (ok, log) = imitate(
-        d,
-        &[
-            "expert",
-            "--mode",
-            "2",
-            "--out",
-            "sac",
-            "--resume",
-            "--threads",
-            "1",
-            "--set",
-            "sac.refill_steps=400",
-            "-q",
-        ],
-    );
+    let (ok, log) = resume(&["--threads", "1", "--set", "sac.refill_steps=400"]);
     assert!(ok, "{log}");
     assert!(d.join("sac/mode-2.safetensors").exists() && !point.exists());
     let rec = imitate::rl::expert::read_record(&d.join("sac"), 2).unwrap();
