@@ -324,6 +324,10 @@ fn train_sac_expert(
     };
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let point = resume_path(dir, mode);
+    let replay_file = dir.join(format!("mode-{mode}.replay.bin"));
+    if from.is_none() {
+        remove_if_there(&replay_file)?;
+    }
     let mut write = |mut st: TensorStore| -> Result<()> {
         stamp(&mut st, config, seed, seconds0 + t.elapsed().as_secs_f64());
         st.save(&point)
@@ -352,6 +356,7 @@ fn train_sac_expert(
         Some(super::sac::SacResume {
             from,
             write: &mut write,
+            replay_file: Some(&replay_file),
         }),
     )?;
     let train_seconds = seconds0 + t.elapsed().as_secs_f64();
@@ -368,10 +373,16 @@ fn train_sac_expert(
     let mut store = TensorStore::default();
     policy.save_into(&mut store);
     write_expert(dir, store, &rec)?;
-    if point.exists() {
-        std::fs::remove_file(&point).map_err(|e| Error::io(&point, e))?;
-    }
+    remove_if_there(&point)?;
+    remove_if_there(&replay_file)?;
     Ok(rec)
+}
+
+fn remove_if_there(path: &Path) -> Result<()> {
+    if path.exists() {
+        std::fs::remove_file(path).map_err(|e| Error::io(path, e))?;
+    }
+    Ok(())
 }
 
 /// `env` with [`ExpertConfig::action_noise`] on its actions, if any.
@@ -389,8 +400,9 @@ pub fn resume_path(dir: &Path, mode: usize) -> PathBuf {
 }
 
 /// The settings `--resume` may change: the threads (results do not depend
-/// on them) and how long SAC refills its lost replay buffer.
-pub const RESUME_SETTINGS: [&str; 2] = ["sac.threads", "sac.refill_steps"];
+/// on them) and how SAC gets its replay buffer back (refilled, or from
+/// its file).
+pub const RESUME_SETTINGS: [&str; 3] = ["sac.threads", "sac.refill_steps", "sac.keep_replay"];
 
 /// Continues the interrupted training of `mode`'s expert in `dir` from its
 /// resume point, with the settings and seed it was started with but for
@@ -534,9 +546,7 @@ fn train_expert_from(
     );
     save(dir, &ppo, &rec)?;
     // Trained: the resume point would only mislead.
-    if point.exists() {
-        std::fs::remove_file(&point).map_err(|e| Error::io(&point, e))?;
-    }
+    remove_if_there(&point)?;
     Ok(rec)
 }
 

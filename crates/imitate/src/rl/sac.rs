@@ -16,6 +16,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::policy::{GaussianPolicy, PolicyConfig, Squash};
+pub use super::replay::{Batch, Replay};
 use crate::error::Result;
 use crate::nn::{Activation, Adam, AdamConfig, Init, Mlp, MlpCache, MlpConfig};
 use crate::rng::{normal, Rng};
@@ -68,6 +69,12 @@ pub struct SacConfig {
     /// moments following at learning rate 0), and Gaussian noise of 0.3 on
     /// the refill's actions; neither kept the return.
     pub refill_steps: usize,
+    /// Also keep the replay buffer in a file beside the resume points
+    /// (`mode-K.replay.bin`, not to be committed: 4 bytes per number, about
+    /// 2.9 kB per Humanoid transition, 2.9 GB for a 1M buffer), so that a
+    /// resume where the file is still there takes the buffer back instead of
+    /// refilling it.
+    pub keep_replay: bool,
     /// Threads of a gradient step: with 2 or more the twin critics (their
     /// targets, their steps, their passes for the actor) run side by side.
     /// Results do not depend on it.
@@ -95,6 +102,7 @@ impl Default for SacConfig {
             init_alpha: 1.0,
             resume_every: 50_000,
             refill_steps: 10_000,
+            keep_replay: false,
             threads: 2,
             matmul: Default::default(),
         }
@@ -113,96 +121,6 @@ impl SacConfig {
         crate::error::at_least("sac.buffer", self.buffer, self.batch)?;
         self.matmul.check_key("sac.matmul")?;
         crate::error::positive("sac.init_alpha", self.init_alpha as f64)
-    }
-}
-
-/// Transitions for off-policy learning (a ring of `capacity` rows).
-pub struct Replay {
-    obs_dim: usize,
-    act_dim: usize,
-    capacity: usize,
-    len: usize,
-    next: usize,
-    /// `[cap, obs]`
-    obs: Vec<f32>,
-    /// `[cap, act]`
-    act: Vec<f32>,
-    /// `[cap]`
-    rew: Vec<f32>,
-    /// `[cap, obs]`
-    next_obs: Vec<f32>,
-    /// `[cap]`: 1 where the episode ended in a terminal state (no bootstrap).
-    terminal: Vec<f32>,
-}
-
-/// A sampled minibatch.
-#[derive(Default)]
-pub struct Batch {
-    /// `[b, obs]`
-    pub obs: Vec<f32>,
-    /// `[b, act]`
-    pub act: Vec<f32>,
-    /// `[b]`
-    pub rew: Vec<f32>,
-    /// `[b, obs]`
-    pub next_obs: Vec<f32>,
-    /// `[b]`
-    pub terminal: Vec<f32>,
-}
-
-impl Replay {
-    /// An empty buffer.
-    pub fn new(obs_dim: usize, act_dim: usize, capacity: usize) -> Self {
-        Replay {
-            obs_dim,
-            act_dim,
-            capacity,
-            len: 0,
-            next: 0,
-            obs: vec![0.0; capacity * obs_dim],
-            act: vec![0.0; capacity * act_dim],
-            rew: vec![0.0; capacity],
-            next_obs: vec![0.0; capacity * obs_dim],
-            terminal: vec![0.0; capacity],
-        }
-    }
-    /// Rows held.
-    pub fn len(&self) -> usize {
-        self.len
-    }
-    /// Whether nothing is held.
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-    /// Adds one transition (replacing the oldest when full).
-    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], terminal: bool) {
-        let (d, a, i) = (self.obs_dim, self.act_dim, self.next);
-        self.obs[i * d..(i + 1) * d].copy_from_slice(obs);
-        self.act[i * a..(i + 1) * a].copy_from_slice(act);
-        self.rew[i] = rew;
-        self.next_obs[i * d..(i + 1) * d].copy_from_slice(next_obs);
-        self.terminal[i] = f32::from(u8::from(terminal));
-        self.next = (i + 1) % self.capacity;
-        self.len = (self.len + 1).min(self.capacity);
-    }
-    /// `b` rows drawn uniformly with replacement into `out`.
-    pub fn sample(&self, b: usize, rng: &mut Rng, out: &mut Batch) {
-        use rand::Rng as _;
-        let (d, a) = (self.obs_dim, self.act_dim);
-        out.obs.clear();
-        out.act.clear();
-        out.rew.clear();
-        out.next_obs.clear();
-        out.terminal.clear();
-        for _ in 0..b {
-            let i = rng.gen_range(0..self.len);
-            out.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
-            out.act.extend_from_slice(&self.act[i * a..(i + 1) * a]);
-            out.rew.push(self.rew[i]);
-            out.next_obs
-                .extend_from_slice(&self.next_obs[i * d..(i + 1) * d]);
-            out.terminal.push(self.terminal[i]);
-        }
     }
 }
 
@@ -760,6 +678,8 @@ pub struct SacResume<'a> {
     /// Receives each resume point (after `sac.resume_every` env steps) to
     /// add the caller's own state and write it.
     pub write: &'a mut dyn FnMut(crate::nn::TensorStore) -> Result<()>,
+    /// The replay buffer's file, used with `sac.keep_replay`.
+    pub replay_file: Option<&'a std::path::Path>,
 }
 
 /// Trains SAC on `mode`'s evaluation reward (times `reward_scale`) for
@@ -787,10 +707,16 @@ pub fn train_sac(
     let mut returns: Vec<f64> = Vec::new();
     let (mut episode, mut ret) = (0u64, 0.0f64);
     let (mut first, mut refill_until) = (0usize, 0usize);
-    let (from, mut write) = match resume {
-        Some(r) => (r.from, Some(r.write)),
-        None => (None, None),
+    let (from, mut write, replay_file) = match resume {
+        Some(r) => (
+            r.from,
+            Some(r.write),
+            r.replay_file.filter(|_| cfg.keep_replay),
+        ),
+        None => (None, None, None),
     };
+    // Pushes already in the replay file.
+    let mut synced = 0u64;
     if let Some(st) = from {
         sac.load_from(st)?;
         rng = st.get_rng("sac.rng")?;
@@ -805,8 +731,17 @@ pub fn train_sac(
                 ),
             ));
         }
-        let refill = cfg.refill_steps.min(cfg.buffer).max(cfg.learning_starts);
-        refill_until = first + refill.max(cfg.batch);
+        let mark: Option<super::replay::ReplayMark> = st.get_json("sac.replay").ok();
+        match (replay_file.filter(|p| p.exists()), mark) {
+            (Some(path), Some(mark)) => {
+                replay.read_back(path, mark)?;
+                synced = mark.pushed;
+            }
+            _ => {
+                let refill = cfg.refill_steps.min(cfg.buffer).max(cfg.learning_starts);
+                refill_until = first + refill.max(cfg.batch);
+            }
+        }
     }
     env.reset(crate::rng::child_seed(seed, episode), Some(mode), &mut obs);
     let mut stats = SacStats::default();
@@ -851,6 +786,12 @@ pub fn train_sac(
         if let Some(w) = write.as_deref_mut() {
             if cfg.resume_every > 0 && (t + 1) % cfg.resume_every == 0 && t + 1 < total_steps {
                 let mut st = crate::nn::TensorStore::default();
+                if let Some(path) = replay_file {
+                    // The rows first: the point that counts on them comes after.
+                    replay.write_since(path, synced)?;
+                    synced = replay.mark().pushed;
+                    st.put_json("sac.replay", serde_json::json!(replay.mark()));
+                }
                 sac.save_into(&mut st);
                 st.put_json("sac.rng", serde_json::json!(rng.state()));
                 st.put_json("sac.env_steps", serde_json::json!(t + 1));
@@ -1081,13 +1022,13 @@ mod tests {
         assert_eq!(one, params(2), "threads = 2 changed the bits");
     }
 
-    #[test]
-    fn a_training_continues_from_its_small_resume_point() {
-        let mut env = Line::new();
-        let cfg = SacConfig {
-            resume_every: 1500,
-            ..line_config()
-        };
+    /// The resume points a fresh training of `total` steps writes.
+    fn resume_points(
+        env: &mut Line,
+        cfg: &SacConfig,
+        total: usize,
+        replay_file: Option<&std::path::Path>,
+    ) -> Vec<crate::nn::TensorStore> {
         let mut points = Vec::new();
         let mut write = |st: crate::nn::TensorStore| {
             points.push(st);
@@ -1096,8 +1037,20 @@ mod tests {
         let resume = SacResume {
             from: None,
             write: &mut write,
+            replay_file,
         };
-        train_sac(&mut env, 0, &cfg, 3000, 1, 1.0, &mut |_| {}, Some(resume)).unwrap();
+        train_sac(env, 0, cfg, total, 1, 1.0, &mut |_| {}, Some(resume)).unwrap();
+        points
+    }
+
+    #[test]
+    fn a_training_continues_from_its_small_resume_point() {
+        let mut env = Line::new();
+        let cfg = SacConfig {
+            resume_every: 1500,
+            ..line_config()
+        };
+        let points = resume_points(&mut env, &cfg, 3000, None);
         assert_eq!(points.len(), 1, "one point, at 1500 of 3000 steps");
         let st = &points[0];
         assert_eq!(st.get_json::<usize>("sac.env_steps").unwrap(), 1500);
@@ -1109,6 +1062,7 @@ mod tests {
         let resume = SacResume {
             from: Some(st),
             write: &mut none,
+            replay_file: None,
         };
         let mut sac = train_sac(
             &mut env,
@@ -1130,6 +1084,7 @@ mod tests {
         let resume = SacResume {
             from: Some(st),
             write: &mut none,
+            replay_file: None,
         };
         let err = train_sac(&mut env, 0, &cfg, 1000, 1, 1.0, &mut |_| {}, Some(resume))
             .err()
@@ -1140,26 +1095,52 @@ mod tests {
         );
     }
 
+    /// With `sac.keep_replay`, a resume takes the buffer back from its file
+    /// and updates at once; without it, it refills first (here: past the
+    /// end, so the continued run never updates).
     #[test]
-    fn the_replay_ring_keeps_the_latest_rows() {
-        let mut r = Replay::new(1, 1, 3);
-        for i in 0..5 {
-            r.push(&[i as f32], &[0.0], i as f32, &[i as f32 + 1.0], i == 4);
-        }
-        assert_eq!(r.len(), 3);
-        let mut b = Batch::default();
-        r.sample(50, &mut seeded(1), &mut b);
-        assert!(
-            b.rew.iter().all(|&x| (2.0..=4.0).contains(&x)),
-            "{:?}",
-            b.rew
+    fn a_resume_with_the_kept_replay_buffer_updates_at_once() {
+        let t = tempfile::tempdir().unwrap();
+        let file = t.path().join("replay.bin");
+        let mut env = Line::new();
+        let cfg = SacConfig {
+            resume_every: 1500,
+            refill_steps: 5000,
+            keep_replay: true,
+            ..line_config()
+        };
+        let points = resume_points(&mut env, &cfg, 3000, Some(&file));
+        let st = &points[0];
+        let mark: super::super::replay::ReplayMark = st.get_json("sac.replay").unwrap();
+        assert_eq!(mark.len, 1500);
+        let actor = |sac: &Sac| {
+            let mut out = crate::nn::TensorStore::default();
+            sac.save_into(&mut out);
+            out.tensors["sac.mu"].clone()
+        };
+        let mut continued = |keep: bool| {
+            let cfg = SacConfig {
+                keep_replay: keep,
+                ..cfg.clone()
+            };
+            let mut none = |_: crate::nn::TensorStore| Ok(());
+            let resume = SacResume {
+                from: Some(st),
+                write: &mut none,
+                replay_file: Some(&file),
+            };
+            actor(&train_sac(&mut env, 0, &cfg, 3000, 1, 1.0, &mut |_| {}, Some(resume)).unwrap())
+        };
+        assert_eq!(
+            continued(false),
+            st.tensors["sac.mu"],
+            "refilling: no update"
         );
-        assert!(b.obs.iter().zip(&b.rew).all(|(o, r)| o == r));
-        assert!(b
-            .terminal
-            .iter()
-            .zip(&b.rew)
-            .all(|(t, r)| (*t == 1.0) == (*r == 4.0)));
+        assert_ne!(
+            continued(true),
+            st.tensors["sac.mu"],
+            "the buffer back: updates"
+        );
     }
 
     #[test]
