@@ -41,7 +41,7 @@ pub struct Args {
     /// (OUT/mode-K.resume.safetensors, written every `resume_every`
     /// iterations), with the settings and seed it started with.
     /// Only the settings that shape how it restarts may change then
-    /// (`--set sac.refill_steps=N`, and `--threads`).
+    /// (`--set sac.refill_steps=N`, `--set sac.keep_replay=true`, and `--threads`).
     #[arg(long, conflicts_with_all = ["env_steps", "seed", "force", "eval_only", "algo"])]
     pub resume: bool,
     /// Threads of a SAC gradient step (`sac.threads`). Results do not depend

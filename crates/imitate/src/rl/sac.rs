@@ -67,7 +67,8 @@ pub struct SacConfig {
     /// fitted to one policy's actions alone are sharper around them. Tried
     /// and dropped: 5-20k critic-only steps first (with the actor's Adam
     /// moments following at learning rate 0), and Gaussian noise of 0.3 on
-    /// the refill's actions; neither kept the return.
+    /// the refill's actions; neither kept the return. `keep_replay` avoids
+    /// the refill where the buffer's file is still there.
     pub refill_steps: usize,
     /// Also keep the replay buffer in a file beside the resume points
     /// (`mode-K.replay.bin`, not to be committed: 4 bytes per number, about
