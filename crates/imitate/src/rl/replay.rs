@@ -20,6 +20,8 @@ const MAGIC: &[u8; 8] = b"IMREPLAY";
 const VERSION: u32 = 1;
 /// Header bytes: magic, version, obs and action widths, capacity.
 const HEADER: u64 = 64;
+/// Numbers read or written at a time.
+const CHUNK: usize = 1 << 20;
 
 /// Where the buffer stood when a resume point was written: with the file,
 /// enough to take it back.
@@ -176,7 +178,7 @@ impl Replay {
         if f.metadata().map_err(io)?.len() != size {
             f.set_len(size).map_err(io)?;
         }
-        write_at(&mut f, 0, &self.header()).map_err(io)?;
+        f.write_all(&self.header()).map_err(io)?;
         let fresh = self.pushed.saturating_sub(since).min(self.capacity as u64) as usize;
         let start = (self.next + self.capacity - fresh) % self.capacity;
         // The fresh slots: [start, start + fresh), wrapping at the end.
@@ -185,11 +187,12 @@ impl Replay {
         let mut offset = HEADER;
         for (data, w) in self.arrays() {
             for &(lo, hi) in ranges.iter().filter(|(lo, hi)| hi > lo) {
-                let bytes: Vec<u8> = data[lo * w..hi * w]
-                    .iter()
-                    .flat_map(|x| x.to_le_bytes())
-                    .collect();
-                write_at(&mut f, offset + 4 * (lo * w) as u64, &bytes).map_err(io)?;
+                f.seek(SeekFrom::Start(offset + 4 * (lo * w) as u64))
+                    .map_err(io)?;
+                for piece in data[lo * w..hi * w].chunks(CHUNK) {
+                    let bytes: Vec<u8> = piece.iter().flat_map(|x| x.to_le_bytes()).collect();
+                    f.write_all(&bytes).map_err(io)?;
+                }
             }
             offset += 4 * (self.capacity * w) as u64;
         }
@@ -202,7 +205,7 @@ impl Replay {
         let io = |e| Error::io(path, e);
         let mut f = File::open(path).map_err(io)?;
         let mut h = [0u8; HEADER as usize];
-        read_at(&mut f, 0, &mut h).map_err(io)?;
+        f.read_exact(&mut h).map_err(io)?;
         let size = HEADER + 4 * (self.capacity * self.row_floats()) as u64;
         if h != self.header() || f.metadata().map_err(io)?.len() != size {
             return Err(Error::config(
@@ -235,11 +238,15 @@ impl Replay {
             (&mut self.terminal, 1),
         ] {
             // A ring that has not wrapped holds rows [0, len); one that has, all.
-            let rows = mark.len;
-            let mut bytes = vec![0u8; 4 * rows * w];
-            read_at(&mut f, offset, &mut bytes).map_err(io)?;
-            for (x, b) in data[..rows * w].iter_mut().zip(bytes.chunks_exact(4)) {
-                *x = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            // Read in pieces: a whole Humanoid array is 1.4 GB.
+            f.seek(SeekFrom::Start(offset)).map_err(io)?;
+            let mut bytes = Vec::new();
+            for piece in data[..mark.len * w].chunks_mut(CHUNK) {
+                bytes.resize(4 * piece.len(), 0);
+                f.read_exact(&mut bytes).map_err(io)?;
+                for (x, b) in piece.iter_mut().zip(bytes.chunks_exact(4)) {
+                    *x = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
             }
             offset += 4 * (cap * w) as u64;
         }
@@ -252,16 +259,6 @@ impl Replay {
     fn row_floats(&self) -> usize {
         2 * self.obs_dim + self.act_dim + 2
     }
-}
-
-fn write_at(f: &mut File, offset: u64, bytes: &[u8]) -> std::io::Result<()> {
-    f.seek(SeekFrom::Start(offset))?;
-    f.write_all(bytes)
-}
-
-fn read_at(f: &mut File, offset: u64, bytes: &mut [u8]) -> std::io::Result<()> {
-    f.seek(SeekFrom::Start(offset))?;
-    f.read_exact(bytes)
 }
 
 #[cfg(test)]
