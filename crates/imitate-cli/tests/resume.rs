@@ -230,6 +230,7 @@ fn a_killed_expert_training_resumes_to_the_same_expert() {
     assert!(ok, "{log}");
     let whole = t0.elapsed();
     let mut kills = 0;
+    let mut looked = false;
     let point = d.join("cut/mode-1.resume.safetensors");
     let resume = vec!["expert", "--mode", "1", "--out", "cut", "--resume", "-q"];
     for frac in [0.3, 0.25, 0.3, 0.25, 0.3] {
@@ -242,7 +243,12 @@ fn a_killed_expert_training_resumes_to_the_same_expert() {
             args("cut")
         };
         kills += kill_after(d, &a, whole.mul_f64(frac)) as usize;
+        if !looked && point.exists() && !d.join("cut/mode-1.safetensors").exists() {
+            looked_at_point(d, &["--mode", "1", "--out", "cut"]);
+            looked = true;
+        }
     }
+    assert!(looked, "no resume point between the kills to evaluate");
     // Finish from the last resume point (or from scratch if none was written).
     if !d.join("cut/mode-1.safetensors").exists() {
         let a = if point.exists() {
@@ -261,6 +267,24 @@ fn a_killed_expert_training_resumes_to_the_same_expert() {
     assert_eq!(rec("cut").eval_return, rec("full").eval_return);
     assert_eq!(rec("cut").obs_norm, rec("full").obs_norm);
     assert!(!d.join("cut/mode-1.resume.safetensors").exists());
+}
+
+/// `imitate expert --eval-only` while a training is under way: it evaluates
+/// the policy of the resume point (deterministic and with the demonstration
+/// noise) and says so; returns the point's env steps.
+fn looked_at_point(d: &Path, which: &[&str]) -> u64 {
+    let mut args = vec!["expert", "--eval-only"];
+    args.extend_from_slice(which);
+    let (ok, log) = imitate(d, &args);
+    assert!(ok, "{log}");
+    let lines: Vec<&str> = log.lines().filter(|l| l.contains("20 episodes")).collect();
+    assert_eq!(lines.len(), 2, "{log}");
+    assert!(
+        lines.iter().all(|l| l.contains("reach the time limit")),
+        "{log}"
+    );
+    let at = log.split("resume point at ").nth(1).expect(&log);
+    at.split(' ').next().unwrap().parse().expect(&log)
 }
 
 /// `imitate expert --algo sac --resume`: killed once its small resume point
@@ -311,6 +335,8 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
     );
     let kb = std::fs::metadata(&point).unwrap().len() / 1024;
     assert!(kb < 200, "resume point of {kb} KiB");
+    let steps = looked_at_point(d, &["--mode", "2", "--out", "sac"]);
+    assert!(steps > 0 && steps % 600 == 0, "{steps}");
     let resume = |extra: &[&str]| {
         let mut args = vec!["expert", "--mode", "2", "--out", "sac", "--resume", "-q"];
         args.extend_from_slice(extra);

@@ -90,7 +90,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
             ),
         ] {
             let mut env = make()?;
-            let ev = imitate::rl::expert::evaluate_stored(
+            let (ev, which) = imitate::rl::expert::evaluate_latest(
                 &dir,
                 env.as_mut(),
                 a.mode,
@@ -98,8 +98,14 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
                 a.seed,
                 noise,
             )?;
+            let which = match which {
+                imitate::rl::expert::Evaluated::Finished => String::new(),
+                imitate::rl::expert::Evaluated::ResumePoint { env_steps } => {
+                    format!(", resume point at {env_steps} env steps")
+                }
+            };
             ui.info(format!(
-                "{} mode {} ({}), {what}, 20 episodes: return {:.2} over {:.0} steps, {:.0}% reach the time limit{}{}",
+                "{} mode {} ({}{which}), {what}, 20 episodes: return {:.2} over {:.0} steps, {:.0}% reach the time limit{}{}",
                 a.env.env,
                 a.mode,
                 dir.display(),

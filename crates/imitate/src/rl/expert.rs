@@ -324,7 +324,7 @@ fn train_sac_expert(
     };
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let point = resume_path(dir, mode);
-    let replay_file = dir.join(format!("mode-{mode}.replay.bin"));
+    let replay_file = replay_path(dir, mode);
     if from.is_none() {
         remove_if_there(&replay_file)?;
     }
@@ -397,6 +397,12 @@ fn noisy(env: Box<dyn Env>, std: f32) -> Box<dyn Env> {
 /// Where the resume point of `mode`'s training lives: `DIR/mode-K.resume.safetensors`.
 pub fn resume_path(dir: &Path, mode: usize) -> PathBuf {
     dir.join(format!("mode-{mode}.resume.safetensors"))
+}
+
+/// Where SAC keeps its replay buffer beside the resume point
+/// (`sac.keep_replay`): `DIR/mode-K.replay.bin`, too large to commit.
+pub fn replay_path(dir: &Path, mode: usize) -> PathBuf {
+    dir.join(format!("mode-{mode}.replay.bin"))
 }
 
 /// The settings `--resume` may change: the threads (results do not depend
@@ -648,6 +654,75 @@ pub fn evaluate_stored(
         seed,
         noise,
     ))
+}
+
+/// Which policy [`evaluate_latest`] looked at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Evaluated {
+    /// The finished expert, `DIR/mode-K.*`.
+    Finished,
+    /// The resume point of a training still under way, at this many env steps.
+    ResumePoint { env_steps: u64 },
+}
+
+/// [`evaluate_stored`] on the finished expert of `mode`, or, while there is
+/// none, on the policy in its training's resume point: a training of hours
+/// can then be looked at (survival, speed, drift) without stopping it.
+pub fn evaluate_latest(
+    dir: &Path,
+    env: &mut dyn Env,
+    mode: usize,
+    episodes: usize,
+    seed: u64,
+    noise: f32,
+) -> Result<(PolicyEval, Evaluated)> {
+    let (record, _) = expert_paths(dir, mode);
+    if record.exists() || !resume_path(dir, mode).exists() {
+        return Ok((
+            evaluate_stored(dir, env, mode, episodes, seed, noise)?,
+            Evaluated::Finished,
+        ));
+    }
+    let spec = env.spec().clone();
+    let (mut p, norm, env_steps) = load_resume_policy(dir, &spec, mode)?;
+    let ev = evaluate_policy_noisy(env, &mut p, norm.as_ref(), mode, episodes, seed, noise);
+    Ok((ev, Evaluated::ResumePoint { env_steps }))
+}
+
+/// The policy held by `mode`'s resume point (SAC: the actor's mean; PPO: the
+/// policy and its normaliser) and the env steps made so far. The point does
+/// not name its env: one of another shape is refused by the weights' shapes.
+fn load_resume_policy(
+    dir: &Path,
+    spec: &EnvSpec,
+    mode: usize,
+) -> Result<(GaussianPolicy, Option<ObsNormalizer>, u64)> {
+    let st = TensorStore::load(&resume_path(dir, mode))?;
+    let config: ExpertConfig = st.get_json("expert.config")?;
+    let mut rng = seeded(0);
+    match config.algo {
+        ExpertAlgo::Sac => {
+            let mut sac =
+                super::sac::Sac::new(spec.obs_dim, spec.act_dim, config.sac.clone(), &mut rng)?;
+            sac.load_from(&st)?;
+            let (p, _) = sac.to_policy(&mut rng)?;
+            Ok((p, None, st.get_json("sac.env_steps")?))
+        }
+        ExpertAlgo::Ppo => {
+            let mut ppo = Ppo::new(config.ppo.clone(), spec.obs_dim, spec.act_dim, &mut rng)?;
+            ppo.load_from(&st)?;
+            let norm = match config.normalize_obs {
+                true => Some(st.get_json("expert.obs_norm")?),
+                false => None,
+            };
+            let iterations: u64 = st.get_json("resume.iterations")?;
+            Ok((
+                ppo.policy,
+                norm,
+                iterations * config.ppo.batch_size() as u64,
+            ))
+        }
+    }
 }
 
 /// Loads the policy of `DIR/mode-K.*`, checking that it was made for `spec`.

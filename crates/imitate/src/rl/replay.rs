@@ -151,6 +151,18 @@ impl Replay {
         ]
     }
 
+    /// The same arrays, to be filled, in the same order.
+    fn arrays_mut(&mut self) -> [(&mut [f32], usize); 5] {
+        let (d, a) = (self.obs_dim, self.act_dim);
+        [
+            (&mut self.obs, d),
+            (&mut self.act, a),
+            (&mut self.rew, 1),
+            (&mut self.next_obs, d),
+            (&mut self.terminal, 1),
+        ]
+    }
+
     fn header(&self) -> [u8; HEADER as usize] {
         let mut h = [0u8; HEADER as usize];
         h[..8].copy_from_slice(MAGIC);
@@ -228,15 +240,9 @@ impl Replay {
                 ),
             ));
         }
-        let (d, a, cap) = (self.obs_dim, self.act_dim, self.capacity);
+        let cap = self.capacity;
         let mut offset = HEADER;
-        for (data, w) in [
-            (&mut self.obs, d),
-            (&mut self.act, a),
-            (&mut self.rew, 1),
-            (&mut self.next_obs, d),
-            (&mut self.terminal, 1),
-        ] {
+        for (data, w) in self.arrays_mut() {
             // A ring that has not wrapped holds rows [0, len); one that has, all.
             // Read in pieces: a whole Humanoid array is 1.4 GB.
             f.seek(SeekFrom::Start(offset)).map_err(io)?;
