@@ -274,65 +274,114 @@ pub fn train_expert(
             return Err(Error::Exists(p.clone()));
         }
     }
-    train_by_algo(make_env, mode, config, seed, dir, on_iter, None)
+    Training {
+        make_env,
+        mode,
+        config,
+        seed,
+        dir,
+        from: None,
+    }
+    .run(on_iter)
 }
 
-/// Trains (or, with `from`, continues) with the algorithm the config names.
-fn train_by_algo(
-    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
+/// One expert training: what is trained, where it goes, and the resume
+/// point it continues from, if any.
+struct Training<'a> {
+    make_env: &'a dyn Fn() -> Result<Box<dyn Env>>,
     mode: usize,
-    config: &ExpertConfig,
+    config: &'a ExpertConfig,
     seed: u64,
-    dir: &Path,
-    on_iter: &mut dyn FnMut(&TaskRewardProgress),
-    from: Option<&TensorStore>,
-) -> Result<ExpertRecord> {
-    match config.algo {
-        ExpertAlgo::Ppo => train_expert_from(make_env, mode, config, seed, dir, on_iter, from),
-        ExpertAlgo::Sac => train_sac_expert(make_env, mode, config, seed, dir, on_iter, from),
+    dir: &'a Path,
+    from: Option<&'a TensorStore>,
+}
+
+impl Training<'_> {
+    /// Trains (or continues) with the algorithm the config names.
+    fn run(&self, on_iter: &mut dyn FnMut(&TaskRewardProgress)) -> Result<ExpertRecord> {
+        match self.config.algo {
+            ExpertAlgo::Ppo => train_ppo_expert(self, on_iter),
+            ExpertAlgo::Sac => train_sac_expert(self, on_iter),
+        }
+    }
+
+    /// Checks the settings, makes the folder, and gives the seconds trained
+    /// before this run (from the resume point) and where the points go.
+    fn start(&self) -> Result<(f64, PathBuf)> {
+        let c = self.config;
+        c.validate()?;
+        if c.reward_scale.is_nan() || c.reward_scale <= 0.0 || c.eval_episodes == 0 {
+            return Err(Error::config(
+                "expert",
+                "reward_scale must be positive and eval_episodes at least 1",
+            ));
+        }
+        let seconds0 = match self.from {
+            Some(st) => st.get_json("expert.train_seconds")?,
+            None => 0.0,
+        };
+        std::fs::create_dir_all(self.dir).map_err(|e| Error::io(self.dir, e))?;
+        Ok((seconds0, resume_path(self.dir, self.mode)))
+    }
+
+    /// Records a finished training: evaluates `policy` and writes the expert.
+    fn finish(
+        &self,
+        train_seconds: f64,
+        recent: &[f32],
+        policy: &mut GaussianPolicy,
+        policy_cfg: PolicyConfig,
+        norm: Option<ObsNormalizer>,
+        store: TensorStore,
+    ) -> Result<ExpertRecord> {
+        let mut eval_env = (self.make_env)()?;
+        let rec = Finished {
+            config: self.config,
+            mode: self.mode,
+            seed: self.seed,
+            train_seconds,
+            recent,
+        }
+        .record(eval_env.as_mut(), policy, policy_cfg, norm);
+        write_expert(self.dir, store, &rec)?;
+        // Trained: the resume point would only mislead.
+        remove_if_there(&resume_path(self.dir, self.mode))?;
+        Ok(rec)
     }
 }
 
-/// What every resume point of an expert training carries besides the
-/// learner's state: the settings, the seed and the seconds trained so far.
-fn stamp(st: &mut TensorStore, config: &ExpertConfig, seed: u64, seconds: f64) {
-    st.put_json(
-        "expert.config",
-        serde_json::to_value(config).expect("config serialises"),
-    );
-    st.put_json("expert.seed", serde_json::json!(seed));
-    st.put_json("expert.train_seconds", serde_json::json!(seconds));
+impl Training<'_> {
+    /// What every resume point of an expert training carries besides the
+    /// learner's state: the settings, the seed and the seconds trained so far.
+    fn stamp(&self, st: &mut TensorStore, seconds: f64) {
+        st.put_json(
+            "expert.config",
+            serde_json::to_value(self.config).expect("config serialises"),
+        );
+        st.put_json("expert.seed", serde_json::json!(self.seed));
+        st.put_json("expert.train_seconds", serde_json::json!(seconds));
+    }
 }
 
 /// [`train_expert`] with SAC: one env, stored as the actor's mean network;
 /// resume points (`sac.resume_every`) without the replay buffer, see
 /// [`super::sac::SacResume`].
 fn train_sac_expert(
-    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
-    mode: usize,
-    config: &ExpertConfig,
-    seed: u64,
-    dir: &Path,
+    run: &Training,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
-    from: Option<&TensorStore>,
 ) -> Result<ExpertRecord> {
-    config.validate()?;
     let t = Instant::now();
-    let seconds0: f64 = match from {
-        Some(st) => st.get_json("expert.train_seconds")?,
-        None => 0.0,
-    };
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let point = resume_path(dir, mode);
-    let replay_file = replay_path(dir, mode);
-    if from.is_none() {
+    let (seconds0, point) = run.start()?;
+    let (config, mode) = (run.config, run.mode);
+    let replay_file = replay_path(run.dir, mode);
+    if run.from.is_none() {
         remove_if_there(&replay_file)?;
     }
     let mut write = |mut st: TensorStore| -> Result<()> {
-        stamp(&mut st, config, seed, seconds0 + t.elapsed().as_secs_f64());
+        run.stamp(&mut st, seconds0 + t.elapsed().as_secs_f64());
         st.save(&point)
     };
-    let mut env = noisy(make_env()?, config.action_noise);
+    let mut env = noisy((run.make_env)()?, config.action_noise);
     let max_steps = env.spec().max_steps.max(1) as f64;
     let mut recent = Vec::new();
     let sac = super::sac::train_sac(
@@ -340,7 +389,7 @@ fn train_sac_expert(
         mode,
         &config.sac,
         config.total_env_steps,
-        seed,
+        run.seed,
         config.reward_scale,
         &mut |p| {
             let per_step = (p.mean_return / max_steps) as f32;
@@ -354,26 +403,16 @@ fn train_sac_expert(
             });
         },
         Some(super::sac::SacResume {
-            from,
+            from: run.from,
             write: &mut write,
             replay_file: Some(&replay_file),
         }),
     )?;
     let train_seconds = seconds0 + t.elapsed().as_secs_f64();
     let (mut policy, policy_cfg) = sac.to_policy(&mut seeded(0))?;
-    let mut eval_env = make_env()?;
-    let rec = Finished {
-        config,
-        mode,
-        seed,
-        train_seconds,
-        recent: &recent,
-    }
-    .record(eval_env.as_mut(), &mut policy, policy_cfg, None);
     let mut store = TensorStore::default();
     policy.save_into(&mut store);
-    write_expert(dir, store, &rec)?;
-    remove_if_there(&point)?;
+    let rec = run.finish(train_seconds, &recent, &mut policy, policy_cfg, None, store)?;
     remove_if_there(&replay_file)?;
     Ok(rec)
 }
@@ -447,33 +486,31 @@ pub fn resume_expert(
     let stored: ExpertConfig = st.get_json("expert.config")?;
     let config = crate::experiment::overrides::apply(&stored, changes)?;
     let seed: u64 = st.get_json("expert.seed")?;
-    train_by_algo(make_env, mode, &config, seed, dir, on_iter, Some(&st))
+    Training {
+        make_env,
+        mode,
+        config: &config,
+        seed,
+        dir,
+        from: Some(&st),
+    }
+    .run(on_iter)
 }
 
-fn train_expert_from(
-    make_env: &dyn Fn() -> Result<Box<dyn Env>>,
-    mode: usize,
-    config: &ExpertConfig,
-    seed: u64,
-    dir: &Path,
+/// [`train_expert`] with PPO on parallel envs (observation normalisation
+/// if the config asks), resume points every `resume_every` iterations.
+fn train_ppo_expert(
+    run: &Training,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
-    from: Option<&TensorStore>,
 ) -> Result<ExpertRecord> {
-    config.validate()?;
-    if config.reward_scale.is_nan() || config.reward_scale <= 0.0 || config.eval_episodes == 0 {
-        return Err(Error::config(
-            "expert",
-            "reward_scale must be positive and eval_episodes at least 1",
-        ));
-    }
     let t = Instant::now();
-    // Built now for its size, used for the final evaluation.
-    let mut eval_env = make_env()?;
-    let obs_dim = eval_env.spec().obs_dim;
+    let (seconds0, point) = run.start()?;
+    let (config, make_env) = (run.config, run.make_env);
+    let obs_dim = make_env()?.spec().obs_dim;
     let norm = config
         .normalize_obs
         .then(|| Arc::new(Mutex::new(ObsNormalizer::new(obs_dim, 10.0))));
-    let (mut recent, seconds0): (Vec<f32>, f64) = match from {
+    let mut recent: Vec<f32> = match run.from {
         Some(st) => {
             if let Some(n) = &norm {
                 let saved: ObsNormalizer = st.get_json("expert.obs_norm")?;
@@ -485,12 +522,9 @@ fn train_expert_from(
                 }
                 *n.lock().expect("normaliser lock") = saved;
             }
-            (
-                st.get_json("expert.recent")?,
-                st.get_json("expert.train_seconds")?,
-            )
+            st.get_json("expert.recent")?
         }
-        None => (Vec::new(), 0.0),
+        None => Vec::new(),
     };
     let learning_env = || -> Result<Box<dyn Env>> {
         let env = noisy(make_env()?, config.action_noise);
@@ -504,10 +538,8 @@ fn train_expert_from(
         .div_ceil(config.ppo.batch_size())
         .max(1);
     let recent_cell = std::cell::RefCell::new(std::mem::take(&mut recent));
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let point = resume_path(dir, mode);
     let mut write = |mut st: TensorStore, _it: usize| -> Result<()> {
-        stamp(&mut st, config, seed, seconds0 + t.elapsed().as_secs_f64());
+        run.stamp(&mut st, seconds0 + t.elapsed().as_secs_f64());
         st.put_json("expert.recent", serde_json::json!(*recent_cell.borrow()));
         if let Some(n) = &norm {
             st.put_json(
@@ -519,10 +551,10 @@ fn train_expert_from(
     };
     let mut ppo = super::sanity::train_on_task_reward_from(
         &learning_env,
-        mode,
+        run.mode,
         config.ppo.clone(),
         iterations,
-        seed,
+        run.seed,
         config.reward_scale,
         &mut |p| {
             recent_cell.borrow_mut().push(p.mean_eval_reward);
@@ -530,30 +562,23 @@ fn train_expert_from(
         },
         Some(super::sanity::Resume {
             every: config.resume_every,
-            from,
+            from: run.from,
             write: &mut write,
         }),
     )?;
     let recent = recent_cell.into_inner();
     let train_seconds = seconds0 + t.elapsed().as_secs_f64();
     let norm = norm.map(|n| n.lock().expect("normaliser lock").clone());
-    let rec = Finished {
-        config,
-        mode,
-        seed,
+    let mut store = TensorStore::default();
+    ppo.save_into(&mut store);
+    run.finish(
         train_seconds,
-        recent: &recent,
-    }
-    .record(
-        eval_env.as_mut(),
+        &recent,
         &mut ppo.policy,
         config.ppo.policy.clone(),
         norm,
-    );
-    save(dir, &ppo, &rec)?;
-    // Trained: the resume point would only mislead.
-    remove_if_there(&point)?;
-    Ok(rec)
+        store,
+    )
 }
 
 /// A finished expert training, before its final evaluation.
@@ -600,12 +625,6 @@ impl Finished<'_> {
             train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
         }
     }
-}
-
-fn save(dir: &Path, ppo: &Ppo, rec: &ExpertRecord) -> Result<()> {
-    let mut store = TensorStore::default();
-    ppo.save_into(&mut store);
-    write_expert(dir, store, rec)
 }
 
 /// Writes an expert's weights and record.
