@@ -364,8 +364,8 @@ impl Training<'_> {
 }
 
 /// [`train_expert`] with SAC: one env, stored as the actor's mean network;
-/// resume points (`sac.resume_every`) without the replay buffer, see
-/// [`super::sac::SacResume`].
+/// small resume points (`sac.resume_every`), the replay buffer in a file of
+/// its own only with `sac.keep_replay`, see [`super::sac::SacResume`].
 fn train_sac_expert(
     run: &Training,
     on_iter: &mut dyn FnMut(&TaskRewardProgress),
