@@ -244,7 +244,14 @@ fn a_killed_expert_training_resumes_to_the_same_expert() {
         };
         kills += kill_after(d, &a, whole.mul_f64(frac)) as usize;
         if !looked && point.exists() && !d.join("cut/mode-1.safetensors").exists() {
-            looked_at_point(d, &["--mode", "1", "--out", "cut"]);
+            let steps = looked_at_point(d, &["--mode", "1", "--out", "cut"]);
+            // A budget that ends before the point: refused, naming it.
+            let (ok, log) = imitate(d, &[&resume[..], &["--env-steps", "512"]].concat());
+            assert!(
+                !ok && log.contains("the resume point is after iteration"),
+                "{log}"
+            );
+            assert!(steps > 0, "{steps}");
             looked = true;
         }
     }
@@ -349,13 +356,22 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
         "{log}"
     );
     // Resumed on one thread (it started on the default two: results do not
-    // depend on it), with a longer refill of the lost replay buffer.
-    let (ok, log) = resume(&["--threads", "1", "--set", "sac.refill_steps=400"]);
+    // depend on it), with a longer refill of the lost replay buffer and a
+    // longer budget.
+    let (ok, log) = resume(&[
+        "--threads",
+        "1",
+        "--set",
+        "sac.refill_steps=400",
+        "--env-steps",
+        "7000",
+    ]);
     assert!(ok, "{log}");
     assert!(d.join("sac/mode-2.safetensors").exists() && !point.exists());
     let rec = imitate::rl::expert::read_record(&d.join("sac"), 2).unwrap();
     assert_eq!(rec.config.algo, imitate::rl::expert::ExpertAlgo::Sac);
     assert_eq!(rec.config.sac.threads, 1);
     assert_eq!(rec.config.sac.refill_steps, 400);
+    assert_eq!(rec.config.total_env_steps, 7000);
     assert!(rec.eval_length > 0.0 && rec.train_seconds > 0.0);
 }

@@ -41,8 +41,9 @@ pub struct Args {
     /// (OUT/mode-K.resume.safetensors, written every `resume_every`
     /// iterations), with the settings and seed it started with.
     /// Only the settings that shape how it restarts may change then
-    /// (`--set sac.refill_steps=N`, `--set sac.keep_replay=true`, and `--threads`).
-    #[arg(long, conflicts_with_all = ["env_steps", "seed", "force", "eval_only", "algo"])]
+    /// (`--set sac.refill_steps=N`, `--set sac.keep_replay=true`, `--threads`),
+    /// and the budget: `--env-steps N` continues the same training to N.
+    #[arg(long, conflicts_with_all = ["seed", "force", "eval_only", "algo"])]
     pub resume: bool,
     /// Threads of a SAC gradient step (`sac.threads`). Results do not depend
     /// on it, so unlike the other settings it may change on --resume (e.g.
@@ -145,6 +146,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     let rec = if a.resume {
         let mut changes = a.set.clone();
         changes.extend(a.threads.map(|t| format!("sac.threads={t}")));
+        changes.extend(a.env_steps.map(|n| format!("total_env_steps={n}")));
         imitate::rl::expert::resume_expert(&*make, a.mode, &dir, &changes, &mut on_iter)?
     } else {
         train_expert(&*make, a.mode, &cfg, a.seed, &dir, a.force, &mut on_iter)?

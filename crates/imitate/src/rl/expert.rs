@@ -445,9 +445,17 @@ pub fn replay_path(dir: &Path, mode: usize) -> PathBuf {
 }
 
 /// The settings `--resume` may change: the threads (results do not depend
-/// on them) and how SAC gets its replay buffer back (refilled, or from
-/// its file).
-pub const RESUME_SETTINGS: [&str; 3] = ["sac.threads", "sac.refill_steps", "sac.keep_replay"];
+/// on them), how SAC gets its replay buffer back (refilled, or from its
+/// file), and the budget: neither PPO nor SAC looks at it before the end,
+/// so a longer one continues the same training (SAC's buffer holds
+/// min(`sac.buffer`, budget) rows, so below `sac.buffer` it grows, and a
+/// kept buffer file of the old size is refused).
+pub const RESUME_SETTINGS: [&str; 4] = [
+    "sac.threads",
+    "sac.refill_steps",
+    "sac.keep_replay",
+    "total_env_steps",
+];
 
 /// Continues the interrupted training of `mode`'s expert in `dir` from its
 /// resume point, with the settings and seed it was started with but for

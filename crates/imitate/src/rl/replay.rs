@@ -219,6 +219,19 @@ impl Replay {
         let mut h = [0u8; HEADER as usize];
         f.read_exact(&mut h).map_err(io)?;
         let size = HEADER + 4 * (self.capacity * self.row_floats()) as u64;
+        if h[..20] == self.header()[..20] && h[20..28] != self.header()[20..28] {
+            let rows = u64::from_le_bytes(h[20..28].try_into().expect("8 bytes"));
+            return Err(Error::config(
+                "sac.keep_replay",
+                format!(
+                    "{} holds a buffer of {rows} rows, this training's has {} (a budget \
+                     below `sac.buffer` sets the size, and it changed): resume with \
+                     sac.keep_replay=false to refill the buffer instead",
+                    path.display(),
+                    self.capacity
+                ),
+            ));
+        }
         if h != self.header() || f.metadata().map_err(io)?.len() != size {
             return Err(Error::config(
                 "sac.keep_replay",
@@ -340,6 +353,17 @@ mod tests {
             .to_string();
         assert!(
             e.contains("sac.keep_replay") && e.contains("not this training"),
+            "{e}"
+        );
+        // One of another size (a longer budget below `sac.buffer`): refused
+        // with the way out.
+        let e = Replay::new(2, 1, 12)
+            .read_back(&path, at_point.mark())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("holds a buffer of 10 rows, this training's has 12")
+                && e.contains("sac.keep_replay=false"),
             "{e}"
         );
     }
