@@ -4,7 +4,7 @@
 //! Adam) of a policy and a discriminator. Run: `cargo bench -p imitate --bench nn`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use imitate::nn::{loss, Activation, Adam, AdamConfig, Mlp, MlpCache, MlpConfig};
+use imitate::nn::{loss, Activation, Adam, AdamConfig, Mlp, MlpCache, MlpConfig, TensorStore};
 use imitate::rng::{normal, seeded};
 
 fn net(inp: usize, h: usize, out: usize, act: Activation) -> Mlp {
@@ -121,5 +121,38 @@ fn disc_pass(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, infer, train, disc_pass);
+/// Adam on a Humanoid SAC critic's 159,745 parameters, one in 32 with a
+/// zero gradient (the weights of ReLU units that no longer fire), whose
+/// second moments were left subnormal by the training that wrote the resume
+/// point it starts from (3% of a Humanoid SAC's moments were): each multiply
+/// of a subnormal takes a microcode assist, unless the moments are floored.
+fn adam(c: &mut Criterion) {
+    let n = 159_745;
+    let silent = |i: usize| i % 32 == 0;
+    let g: Vec<f32> = input(n)
+        .iter()
+        .enumerate()
+        .map(|(i, x)| if silent(i) { 0.0 } else { 1e-3 * x })
+        .collect();
+    let v: Vec<f32> = (0..n)
+        .map(|i| if silent(i) { 1e-39 } else { 1e-6 })
+        .collect();
+    let mut st = TensorStore::default();
+    st.insert("opt.m", vec![n], &vec![0.0; n]);
+    st.insert("opt.v", vec![n], &v);
+    st.metadata
+        .insert("opt".into(), r#"{"t": 100000, "lr": 0.0003}"#.into());
+    let mut opt = Adam::new(AdamConfig::default(), n);
+    opt.load_from(&st, "opt").unwrap();
+    let mut p = input(n);
+    c.bench_function("adam_step_160k_3pct_subnormal", |bn| {
+        bn.iter_batched_ref(
+            || opt.clone(),
+            |o| o.step(&mut p, &g),
+            criterion::BatchSize::LargeInput,
+        )
+    });
+}
+
+criterion_group!(benches, infer, train, disc_pass, adam);
 criterion_main!(benches);

@@ -79,6 +79,10 @@ impl Adam {
             .copy_from_slice(store.get(&format!("{prefix}.m"), &[n])?);
         self.v
             .copy_from_slice(store.get(&format!("{prefix}.v"), &[n])?);
+        // Points written before the floor existed hold subnormal moments.
+        for x in self.m.iter_mut().chain(self.v.iter_mut()) {
+            *x = flush(*x);
+        }
         let bad = || crate::Error::config(prefix, "checkpoint lacks this optimiser's step count");
         let meta: serde_json::Value = store
             .metadata
@@ -109,10 +113,29 @@ impl Adam {
             .zip(self.v.iter_mut())
         {
             let g = g + c.weight_decay * *p;
-            *m = c.beta1 * *m + (1.0 - c.beta1) * g;
-            *v = c.beta2 * *v + (1.0 - c.beta2) * g * g;
+            *m = flush(c.beta1 * *m + (1.0 - c.beta1) * g);
+            *v = flush(c.beta2 * *v + (1.0 - c.beta2) * g * g);
             *p -= step * *m / ((*v).sqrt() * inv_bc2_sqrt + c.eps);
         }
+    }
+}
+
+/// Moments smaller than this are set to zero. A parameter whose gradient
+/// stays zero (the weights of a ReLU unit that no longer fires) has moments
+/// that decay geometrically into the subnormal range, and on x86 every
+/// multiply of a subnormal takes a microcode assist of a hundred cycles or
+/// more: with 3% of a Humanoid SAC's moments there, Adam took 29% of the
+/// training's time. A moment this small moves its parameter by nothing
+/// (`m / (√v + eps)` with `eps` ≥ 1e-8), and values at or above it are untouched.
+pub const MOMENT_FLOOR: f32 = 1e-30;
+
+/// `x`, or 0 where `|x|` < [`MOMENT_FLOOR`] (a compare and a mask: it vectorises).
+#[inline(always)]
+fn flush(x: f32) -> f32 {
+    if x.abs() < MOMENT_FLOOR {
+        0.0
+    } else {
+        x
     }
 }
 
@@ -166,6 +189,40 @@ mod tests {
         let mut opt = Adam::new(AdamConfig::lr(0.01), 1);
         opt.step(&mut p, &[123.0]);
         assert!((p[0] - 0.99).abs() < 1e-6);
+    }
+
+    #[test]
+    fn moments_of_a_silent_parameter_go_to_zero_not_subnormal() {
+        // Parameter 0's gradient falls silent after 10 steps (a dead ReLU
+        // unit); parameter 1 keeps learning. Without the floor 0's moments
+        // would reach the subnormal range (m after ~700 silent steps, v
+        // after ~55,000).
+        let mut p = vec![0.5f32, 0.5];
+        let mut opt = Adam::new(AdamConfig::lr(1e-3), 2);
+        let mut reference = (0.5f32, 0.0f32, 0.0f32);
+        let c = AdamConfig::lr(1e-3);
+        for t in 1..=60_000 {
+            let g0 = if t <= 10 { 1e-3 } else { 0.0 };
+            let g = [g0, 2.0 * (p[1] - 0.25)];
+            opt.step(&mut p, &g);
+            // Parameter 1 follows the textbook update.
+            let (ref mut q, ref mut m, ref mut v) = reference;
+            let g1 = 2.0 * (*q - 0.25);
+            *m = c.beta1 * *m + (1.0 - c.beta1) * g1;
+            *v = c.beta2 * *v + (1.0 - c.beta2) * g1 * g1;
+            let step = c.lr / (1.0 - c.beta1.powi(t));
+            *q -= step * *m / ((*v).sqrt() / (1.0 - c.beta2.powi(t)).sqrt() + c.eps);
+            assert!(opt
+                .m
+                .iter()
+                .chain(&opt.v)
+                .all(|x| x.is_normal() || *x == 0.0));
+        }
+        assert_eq!((opt.m[0], opt.v[0]), (0.0, 0.0));
+        assert!(
+            (p[1] - reference.0).abs() < 1e-6 && (p[1] - 0.25).abs() < 1e-3,
+            "{p:?}"
+        );
     }
 
     #[test]
