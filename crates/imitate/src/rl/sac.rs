@@ -498,13 +498,14 @@ impl Sac {
                 false => dq2[i] = -1.0 / b as f32,
             }
         }
-        let mut dx = vec![0.0; b * (d + a)];
-        let mut dx2 = vec![0.0; b * (d + a)];
+        // dx: [b, a], the gradients w.r.t. the critics' action inputs only.
+        let mut dx = vec![0.0; b * a];
+        let mut dx2 = vec![0.0; b * a];
         let (dx2_out, dq2r) = (&mut dx2, &dq2);
         crate::par::join(
             threads,
-            move || n2.backward_input(c2, dq2r, dx2_out),
-            || n1.backward_input(c1, &dq1, &mut dx),
+            move || n2.backward_input_cols(c2, dq2r, d..d + a, dx2_out),
+            || n1.backward_input_cols(c1, &dq1, d..d + a, &mut dx),
         );
         let inv_b = 1.0 / b as f32;
         let mut dmu = vec![0.0; b * a];
@@ -514,7 +515,7 @@ impl Sac {
                 let k = i * a + j;
                 let act = s.a[k];
                 let one = 1.0 - act * act;
-                let dl_da = dx[i * (d + a) + d + j] + dx2[i * (d + a) + d + j];
+                let dl_da = dx[k] + dx2[k];
                 let dlogp_du = 2.0 * act * one / (one + SQUASH_EPS);
                 let du = alpha * inv_b * dlogp_du + dl_da * one;
                 dmu[k] = du;
