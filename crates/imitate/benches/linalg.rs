@@ -5,7 +5,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use imitate::nn::linalg::{
-    add_col_sums, matmul, matmul_nt, matmul_then, matmul_tn, set_precision, Precision, Start, Then,
+    add_col_sums, matmul, matmul_nt, matmul_then, matmul_tn, set_precision, transpose, Precision,
+    Start, Then,
 };
 use imitate::nn::Activation;
 
@@ -144,5 +145,18 @@ fn kernels(cr: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, kernels);
+/// The transpose of a 256×256 weight matrix, which every backward pass of a
+/// SAC network (batch 256, 256-wide layers) takes for its input gradients.
+fn transposes(cr: &mut Criterion) {
+    let w = data(256 * 256, 0.01);
+    let mut t = Vec::new();
+    let mut g = cr.benchmark_group("transpose 256x256");
+    g.throughput(Throughput::Bytes(4 * 256 * 256));
+    g.bench_function("transpose", |bn| {
+        bn.iter(|| transpose(&w, 256, 256, &mut t))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, kernels, transposes);
 criterion_main!(benches);

@@ -271,6 +271,12 @@ pub fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
         "transpose: expected [{rows}, {cols}]"
     );
     dst.resize(rows * cols, 0.0);
+    #[cfg(target_arch = "x86_64")]
+    if path() == Path::Avx512 {
+        // SAFETY: the assert and the resize give both extents; the path was detected.
+        unsafe { x86::transpose_avx512(src.as_ptr(), rows, cols, dst.as_mut_ptr()) };
+        return;
+    }
     // In 16×16 blocks: a row-by-row transpose of a 256-wide weight writes
     // each element to another cache line, and spent 5% of a SAC step there.
     const B: usize = 16;
@@ -934,6 +940,88 @@ mod x86 {
         col_sums::<Avx512>(sums, x, rows, ld, cols)
     }
 
+    /// `dst: [cols, rows]` = the transpose of `src: [rows, cols]`: each full
+    /// 16×16 block in registers, the edges element by element. A block is
+    /// transposed in four rounds (b = 8, 4, 2, 1), each swapping the
+    /// off-diagonal b×b quarters of every 2b×2b block, i.e. the bit b of an
+    /// element's row and column indices: rows i and i + b (bit b clear in i)
+    /// become, lane c, `c & b == 0 ? (i, c) : (i + b, c − b)` and
+    /// `c & b == 0 ? (i, c + b) : (i + b, c)`, one two-source permute each.
+    /// Why: the scalar blocked loop moved 5 GB/s, 4% of a Humanoid SAC step.
+    ///
+    /// # Safety
+    /// `src` holds `rows·cols` and `dst` `rows·cols` floats; the CPU has AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn transpose_avx512(
+        src: *const f32,
+        rows: usize,
+        cols: usize,
+        dst: *mut f32,
+    ) {
+        let index = |b: usize, upper: bool| {
+            let lanes: [i32; 16] = std::array::from_fn(|c| {
+                let c = c as i32;
+                let b = b as i32;
+                match (c & b == 0, upper) {
+                    (true, false) => c,
+                    (false, false) => 16 + c - b,
+                    (true, true) => c + b,
+                    (false, true) => 16 + c,
+                }
+            });
+            _mm512_loadu_si512(lanes.as_ptr().cast())
+        };
+        let (l8, u8, l4, u4) = (
+            index(8, false),
+            index(8, true),
+            index(4, false),
+            index(4, true),
+        );
+        let (l2, u2, l1, u1) = (
+            index(2, false),
+            index(2, true),
+            index(1, false),
+            index(1, true),
+        );
+        let (full_r, full_c) = (rows / 16 * 16, cols / 16 * 16);
+        for r0 in (0..full_r).step_by(16) {
+            for c0 in (0..full_c).step_by(16) {
+                let mut v: [__m512; 16] =
+                    std::array::from_fn(|i| _mm512_loadu_ps(src.add((r0 + i) * cols + c0)));
+                transpose_round::<8>(&mut v, l8, u8);
+                transpose_round::<4>(&mut v, l4, u4);
+                transpose_round::<2>(&mut v, l2, u2);
+                transpose_round::<1>(&mut v, l1, u1);
+                for (i, row) in v.iter().enumerate() {
+                    _mm512_storeu_ps(dst.add((c0 + i) * rows + r0), *row);
+                }
+            }
+        }
+        for r in 0..rows {
+            let from = if r < full_r { full_c } else { 0 };
+            for c in from..cols {
+                *dst.add(c * rows + r) = *src.add(r * cols + c);
+            }
+        }
+    }
+
+    /// One round of [`transpose_avx512`], its rows and lanes fixed at compile
+    /// time so that the block stays in registers.
+    #[inline(always)]
+    unsafe fn transpose_round<const B: usize>(
+        v: &mut [__m512; 16],
+        lower: __m512i,
+        upper: __m512i,
+    ) {
+        for i in 0..16 {
+            if i & B == 0 {
+                let (x, y) = (v[i], v[i + B]);
+                v[i] = _mm512_permutex2var_ps(x, lower, y);
+                v[i + B] = _mm512_permutex2var_ps(x, upper, y);
+            }
+        }
+    }
+
     /// # Safety
     /// As [`Op::run`]; the CPU has AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
@@ -1286,6 +1374,9 @@ mod tests {
             (17, 16),
             (40, 33),
             (256, 23),
+            (256, 256),
+            (48, 81),
+            (365, 256),
         ] {
             let a: Vec<f32> = (0..r * c).map(|i| i as f32).collect();
             let mut t = vec![f32::NAN; 3];
