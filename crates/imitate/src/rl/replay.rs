@@ -117,8 +117,19 @@ impl Replay {
         out.rew.clear();
         out.next_obs.clear();
         out.terminal.clear();
-        for _ in 0..b {
-            let i = rng.gen_range(0..self.len);
+        // The rows first (the same draws in the same order), so that each
+        // row's observations can be fetched from memory a few rows ahead of
+        // its copy: a 1M-row Humanoid buffer is 2.9 GB, and each row's first
+        // cache line is a wait on main memory otherwise.
+        let rows: Vec<usize> = (0..b).map(|_| rng.gen_range(0..self.len)).collect();
+        const AHEAD: usize = 8;
+        for &i in rows.iter().take(AHEAD) {
+            self.prefetch_row(i);
+        }
+        for (n, &i) in rows.iter().enumerate() {
+            if let Some(&ahead) = rows.get(n + AHEAD) {
+                self.prefetch_row(ahead);
+            }
             out.obs.extend_from_slice(&self.obs[i * d..(i + 1) * d]);
             out.act.extend_from_slice(&self.act[i * a..(i + 1) * a]);
             out.rew.push(self.rew[i]);
@@ -130,6 +141,28 @@ impl Replay {
 }
 
 impl Replay {
+    /// Asks for row `i`'s observations and next observations to be brought
+    /// into the cache (a hint: nothing on other CPUs).
+    #[inline]
+    fn prefetch_row(&self, i: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            let d = self.obs_dim;
+            for data in [&self.obs, &self.next_obs] {
+                let row = &data[i * d..(i + 1) * d];
+                // Every 16th float and the last: each 64-byte line of the row.
+                for k in (0..d).step_by(16).chain(d.checked_sub(1)) {
+                    // SAFETY: a prefetch of an address inside the buffer;
+                    // it reads nothing and cannot fault.
+                    unsafe { _mm_prefetch::<_MM_HINT_T0>(row[k..].as_ptr().cast()) };
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = i;
+    }
+
     /// Rows held, the next slot and the pushes so far.
     pub fn mark(&self) -> ReplayMark {
         ReplayMark {
