@@ -355,6 +355,17 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
         !ok && log.contains("`sac.lr` cannot change on a resume"),
         "{log}"
     );
+    // A budget of the point's own steps ends the training there (on a copy
+    // of the folder): the expert is the point's policy, and no point stays.
+    std::fs::create_dir_all(d.join("now")).unwrap();
+    std::fs::copy(&point, d.join("now/mode-2.resume.safetensors")).unwrap();
+    let at = steps.to_string();
+    let args = ["expert", "--mode", "2", "--out", "now", "--resume", "-q"];
+    let (ok, log) = imitate(d, &[&args[..], &["--env-steps", &at]].concat());
+    assert!(ok, "{log}");
+    let rec = imitate::rl::expert::read_record(&d.join("now"), 2).unwrap();
+    assert_eq!(rec.config.total_env_steps as u64, steps);
+    assert!(rec.eval_length > 0.0 && !d.join("now/mode-2.resume.safetensors").exists());
     // Resumed on one thread (it started on the default two: results do not
     // depend on it), with a longer refill of the lost replay buffer and a
     // longer budget.

@@ -42,7 +42,8 @@ pub struct Args {
     /// iterations), with the settings and seed it started with.
     /// Only the settings that shape how it restarts may change then
     /// (`--set sac.refill_steps=N`, `--set sac.keep_replay=true`, `--threads`),
-    /// and the budget: `--env-steps N` continues the same training to N.
+    /// and the budget: `--env-steps N` continues the same training to N
+    /// (N = the point's own steps ends it there, with the point's policy).
     #[arg(long, conflicts_with_all = ["seed", "force", "eval_only", "algo"])]
     pub resume: bool,
     /// Threads of a SAC gradient step (`sac.threads`). Results do not depend

@@ -725,13 +725,18 @@ pub fn train_sac(
         first = st.get_json("sac.env_steps")?;
         episode = st.get_json("sac.episodes")?;
         returns = st.get_json("sac.returns")?;
-        if first >= total_steps {
+        if first > total_steps {
             return Err(crate::Error::config(
                 "resume",
                 format!(
-                    "the resume point is at env step {first}, the training ends at {total_steps}"
+                    "the resume point is at env step {first}, the training ends at {total_steps} \
+                     (a budget of the point's own steps ends the training there)"
                 ),
             ));
+        }
+        if first == total_steps {
+            // Nothing left to train: the caller finishes with this policy.
+            return Ok(sac);
         }
         let mark: Option<super::replay::ReplayMark> = st.get_json("sac.replay").ok();
         match (replay_file.filter(|p| p.exists()), mark) {

@@ -100,11 +100,12 @@ pub fn train_on_task_reward_from(
         venv.set_state(&st.get_json::<serde_json::Value>("state.envs")?)?;
         ro.set_state(&st.get_json::<serde_json::Value>("state.rollout")?)?;
         first = st.get_json("resume.iterations")?;
-        if first >= iterations {
+        if first > iterations {
             return Err(crate::Error::config(
                 "resume",
                 format!(
-                    "the resume point is after iteration {first} ({} env steps), the training ends at iteration {iterations}",
+                    "the resume point is after iteration {first} ({} env steps), the training ends at iteration {iterations} \
+                     (a budget of the point's own steps ends the training there)",
                     first * config.batch_size()
                 ),
             ));
