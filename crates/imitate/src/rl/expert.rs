@@ -703,8 +703,8 @@ pub fn evaluate_latest(
     seed: u64,
     noise: f32,
 ) -> Result<(PolicyEval, Evaluated)> {
-    let (record, _) = expert_paths(dir, mode);
-    if record.exists() || !resume_path(dir, mode).exists() {
+    let (weights, _) = expert_paths(dir, mode);
+    if weights.exists() || !resume_path(dir, mode).exists() {
         return Ok((
             evaluate_stored(dir, env, mode, episodes, seed, noise)?,
             Evaluated::Finished,
