@@ -343,7 +343,7 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
     let kb = std::fs::metadata(&point).unwrap().len() / 1024;
     assert!(kb < 200, "resume point of {kb} KiB");
     let steps = looked_at_point(d, &["--mode", "2", "--out", "sac"]);
-    assert!(steps > 0 && steps % 600 == 0, "{steps}");
+    assert!(steps > 0 && steps.is_multiple_of(600), "{steps}");
     let resume = |extra: &[&str]| {
         let mut args = vec!["expert", "--mode", "2", "--out", "sac", "--resume", "-q"];
         args.extend_from_slice(extra);

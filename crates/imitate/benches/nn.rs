@@ -128,7 +128,7 @@ fn disc_pass(c: &mut Criterion) {
 /// of a subnormal takes a microcode assist, unless the moments are floored.
 fn adam(c: &mut Criterion) {
     let n = 159_745;
-    let silent = |i: usize| i % 32 == 0;
+    let silent = |i: usize| i.is_multiple_of(32);
     let g: Vec<f32> = input(n)
         .iter()
         .enumerate()

@@ -515,7 +515,7 @@ impl Mlp {
         };
         let wc = cols.len();
         assert!(
-            dx.as_ref().map_or(true, |d| d.len() >= batch * wc),
+            dx.as_ref().is_none_or(|d| d.len() >= batch * wc),
             "mlp backward: dx shape"
         );
         let widest = self.config.sizes.iter().copied().max().unwrap_or(0);
