@@ -348,9 +348,7 @@ impl Training<'_> {
         remove_if_there(&resume_path(self.dir, self.mode))?;
         Ok(rec)
     }
-}
 
-impl Training<'_> {
     /// What every resume point of an expert training carries besides the
     /// learner's state: the settings, the seed and the seconds trained so far.
     fn stamp(&self, st: &mut TensorStore, seconds: f64) {
@@ -703,17 +701,17 @@ pub fn evaluate_latest(
     seed: u64,
     noise: f32,
 ) -> Result<(PolicyEval, Evaluated)> {
-    let (weights, _) = expert_paths(dir, mode);
-    if weights.exists() || !resume_path(dir, mode).exists() {
-        return Ok((
-            evaluate_stored(dir, env, mode, episodes, seed, noise)?,
-            Evaluated::Finished,
-        ));
-    }
     let spec = env.spec().clone();
-    let (mut p, norm, env_steps) = load_resume_policy(dir, &spec, mode)?;
+    let (weights, _) = expert_paths(dir, mode);
+    let (mut p, norm, which) = if weights.exists() || !resume_path(dir, mode).exists() {
+        let (p, norm) = load_policy(dir, &spec, mode)?;
+        (p, norm, Evaluated::Finished)
+    } else {
+        let (p, norm, env_steps) = load_resume_policy(dir, &spec, mode)?;
+        (p, norm, Evaluated::ResumePoint { env_steps })
+    };
     let ev = evaluate_policy_noisy(env, &mut p, norm.as_ref(), mode, episodes, seed, noise);
-    Ok((ev, Evaluated::ResumePoint { env_steps }))
+    Ok((ev, which))
 }
 
 /// The policy held by `mode`'s resume point (SAC: the actor's mean; PPO: the
