@@ -34,7 +34,9 @@ pub struct Args {
     /// Overwrite this mode's existing expert.
     #[arg(long)]
     pub force: bool,
-    /// Do not train: evaluate the stored expert of --mode (deterministic, 20 episodes).
+    /// Do not train: evaluate the stored expert of --mode, or the resume point of
+    /// its training while one exists (20 episodes, deterministic and with the
+    /// demonstration noise).
     #[arg(long)]
     pub eval_only: bool,
     /// Continue the interrupted training of --mode from its resume point

@@ -324,7 +324,9 @@ impl Training<'_> {
         Ok((seconds0, resume_path(self.dir, self.mode)))
     }
 
-    /// Records a finished training: evaluates `policy` and writes the expert.
+    /// Records a finished training: evaluates `policy` deterministically
+    /// and writes the expert. `recent`: the mean per-step evaluation reward
+    /// of each training report.
     fn finish(
         &self,
         train_seconds: f64,
@@ -335,14 +337,30 @@ impl Training<'_> {
         store: TensorStore,
     ) -> Result<ExpertRecord> {
         let mut eval_env = (self.make_env)()?;
-        let rec = Finished {
-            config: self.config,
+        let c = self.config;
+        let ev = evaluate_policy(
+            eval_env.as_mut(),
+            policy,
+            norm.as_ref(),
+            self.mode,
+            c.eval_episodes,
+            child_seed(self.seed, 77),
+        );
+        let tail = &recent[recent.len().saturating_sub(5)..];
+        let rec = ExpertRecord {
+            env: eval_env.spec().clone(),
             mode: self.mode,
+            policy: policy_cfg,
+            config: c.clone(),
             seed: self.seed,
             train_seconds,
-            recent,
-        }
-        .record(eval_env.as_mut(), policy, policy_cfg, norm);
+            eval_return: ev.ret,
+            eval_length: ev.len,
+            eval_final_goal_distance: ev.goal_distance,
+            eval_final_position: ev.position,
+            obs_norm: norm,
+            train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
+        };
         write_expert(self.dir, store, &rec)?;
         // Trained: the resume point would only mislead.
         remove_if_there(&resume_path(self.dir, self.mode))?;
@@ -587,52 +605,6 @@ fn train_ppo_expert(
     )
 }
 
-/// A finished expert training, before its final evaluation.
-struct Finished<'a> {
-    config: &'a ExpertConfig,
-    mode: usize,
-    seed: u64,
-    train_seconds: f64,
-    /// Mean per-step evaluation reward of each training report.
-    recent: &'a [f32],
-}
-
-impl Finished<'_> {
-    /// Evaluates `policy` deterministically and writes down the record.
-    fn record(
-        &self,
-        env: &mut dyn Env,
-        policy: &mut GaussianPolicy,
-        policy_cfg: PolicyConfig,
-        norm: Option<ObsNormalizer>,
-    ) -> ExpertRecord {
-        let c = self.config;
-        let ev = evaluate_policy(
-            env,
-            policy,
-            norm.as_ref(),
-            self.mode,
-            c.eval_episodes,
-            child_seed(self.seed, 77),
-        );
-        let tail = &self.recent[self.recent.len().saturating_sub(5)..];
-        ExpertRecord {
-            env: env.spec().clone(),
-            mode: self.mode,
-            policy: policy_cfg,
-            config: c.clone(),
-            seed: self.seed,
-            train_seconds: self.train_seconds,
-            eval_return: ev.ret,
-            eval_length: ev.len,
-            eval_final_goal_distance: ev.goal_distance,
-            eval_final_position: ev.position,
-            obs_norm: norm,
-            train_eval_reward_per_step: tail.iter().sum::<f32>() / tail.len().max(1) as f32,
-        }
-    }
-}
-
 /// Writes an expert's weights and record.
 fn write_expert(dir: &Path, store: TensorStore, rec: &ExpertRecord) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -690,9 +662,11 @@ pub enum Evaluated {
     ResumePoint { env_steps: u64 },
 }
 
-/// [`evaluate_stored`] on the finished expert of `mode`, or, while there is
-/// none, on the policy in its training's resume point: a training of hours
-/// can then be looked at (survival, speed, drift) without stopping it.
+/// [`evaluate_stored`] on the policy in the resume point of `mode`'s training
+/// while one exists, else on the finished expert: a training of hours can
+/// then be looked at (survival, speed, drift) without stopping it. A point
+/// is always newer than a finished expert beside it (finishing removes the
+/// point; a point next to an expert belongs to a `--force` retraining).
 pub fn evaluate_latest(
     dir: &Path,
     env: &mut dyn Env,
@@ -702,13 +676,12 @@ pub fn evaluate_latest(
     noise: f32,
 ) -> Result<(PolicyEval, Evaluated)> {
     let spec = env.spec().clone();
-    let (weights, _) = expert_paths(dir, mode);
-    let (mut p, norm, which) = if weights.exists() || !resume_path(dir, mode).exists() {
-        let (p, norm) = load_policy(dir, &spec, mode)?;
-        (p, norm, Evaluated::Finished)
-    } else {
+    let (mut p, norm, which) = if resume_path(dir, mode).exists() {
         let (p, norm, env_steps) = load_resume_policy(dir, &spec, mode)?;
         (p, norm, Evaluated::ResumePoint { env_steps })
+    } else {
+        let (p, norm) = load_policy(dir, &spec, mode)?;
+        (p, norm, Evaluated::Finished)
     };
     let ev = evaluate_policy_noisy(env, &mut p, norm.as_ref(), mode, episodes, seed, noise);
     Ok((ev, which))
@@ -900,6 +873,39 @@ mod tests {
             .err()
             .unwrap();
         assert!(err.to_string().contains("made for env"), "{err}");
+    }
+
+    #[test]
+    fn eval_looks_at_a_retrainings_resume_point_before_the_finished_expert() {
+        let (done, under_way) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let mut cfg = ExpertConfig::default();
+        cfg.ppo.n_envs = 4;
+        cfg.ppo.n_steps = 60;
+        cfg.total_env_steps = 480;
+        cfg.eval_episodes = 1;
+        let mk = || make("trajectory2d", Some(&serde_json::json!({"num_modes": 1})));
+        train_expert(&mk, 0, &cfg, 3, done.path(), false, &mut |_| {}).unwrap();
+        let mut env = mk().unwrap();
+        let (_, which) = evaluate_latest(done.path(), env.as_mut(), 0, 1, 7, 0.0).unwrap();
+        assert_eq!(which, Evaluated::Finished);
+        // A second training's first point, put beside the finished expert
+        // as a `--force` retraining would leave it.
+        cfg.resume_every = 1;
+        let (from, to) = (
+            resume_path(under_way.path(), 0),
+            resume_path(done.path(), 0),
+        );
+        train_expert(&mk, 0, &cfg, 4, under_way.path(), false, &mut |_| {
+            if from.exists() && !to.exists() {
+                std::fs::copy(&from, &to).unwrap();
+            }
+        })
+        .unwrap();
+        let (_, which) = evaluate_latest(done.path(), env.as_mut(), 0, 1, 7, 0.0).unwrap();
+        assert!(
+            matches!(which, Evaluated::ResumePoint { env_steps } if env_steps % 240 == 0),
+            "{which:?}"
+        );
     }
 
     #[test]
