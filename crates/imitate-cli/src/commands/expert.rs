@@ -86,28 +86,23 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .unwrap_or_else(|| imitate::rl::expert::default_expert_dir(&a.env.env));
     if a.eval_only {
         // Deterministic, and as the demonstrations act (with their noise).
-        for (what, noise) in [
-            ("deterministic", 0.0),
-            (
-                "with the demonstration noise",
-                imitate::rl::expert::EXPERT_NOISE,
-            ),
-        ] {
-            let mut env = make()?;
-            let (ev, which) = imitate::rl::expert::evaluate_latest(
-                &dir,
-                env.as_mut(),
-                a.mode,
-                20,
-                a.seed,
-                noise,
-            )?;
-            let which = match which {
-                imitate::rl::expert::Evaluated::Finished => String::new(),
-                imitate::rl::expert::Evaluated::ResumePoint { env_steps } => {
-                    format!(", resume point at {env_steps} env steps")
-                }
-            };
+        let what = ["deterministic", "with the demonstration noise"];
+        let mut env = make()?;
+        let (evals, which) = imitate::rl::expert::evaluate_latest(
+            &dir,
+            env.as_mut(),
+            a.mode,
+            20,
+            a.seed,
+            &[0.0, imitate::rl::expert::EXPERT_NOISE],
+        )?;
+        let which = match which {
+            imitate::rl::expert::Evaluated::Finished => String::new(),
+            imitate::rl::expert::Evaluated::ResumePoint { env_steps } => {
+                format!(", resume point at {env_steps} env steps")
+            }
+        };
+        for (what, ev) in what.iter().zip(evals) {
             ui.info(format!(
                 "{} mode {} ({}{which}), {what}, 20 episodes: return {:.2} over {:.0} steps, {:.0}% reach the time limit{}{}",
                 a.env.env,

@@ -667,14 +667,16 @@ pub enum Evaluated {
 /// then be looked at (survival, speed, drift) without stopping it. A point
 /// is always newer than a finished expert beside it (finishing removes the
 /// point; a point next to an expert belongs to a `--force` retraining).
+/// One evaluation per entry of `noises` (see [`evaluate_policy_noisy`]), all
+/// of the same policy: the point is read once, though the training goes on.
 pub fn evaluate_latest(
     dir: &Path,
     env: &mut dyn Env,
     mode: usize,
     episodes: usize,
     seed: u64,
-    noise: f32,
-) -> Result<(PolicyEval, Evaluated)> {
+    noises: &[f32],
+) -> Result<(Vec<PolicyEval>, Evaluated)> {
     let spec = env.spec().clone();
     let (mut p, norm, which) = if resume_path(dir, mode).exists() {
         let (p, norm, env_steps) = load_resume_policy(dir, &spec, mode)?;
@@ -683,8 +685,13 @@ pub fn evaluate_latest(
         let (p, norm) = load_policy(dir, &spec, mode)?;
         (p, norm, Evaluated::Finished)
     };
-    let ev = evaluate_policy_noisy(env, &mut p, norm.as_ref(), mode, episodes, seed, noise);
-    Ok((ev, which))
+    let evals = noises
+        .iter()
+        .map(|&noise| {
+            evaluate_policy_noisy(env, &mut p, norm.as_ref(), mode, episodes, seed, noise)
+        })
+        .collect();
+    Ok((evals, which))
 }
 
 /// The policy held by `mode`'s resume point (SAC: the actor's mean; PPO: the
@@ -886,7 +893,7 @@ mod tests {
         let mk = || make("trajectory2d", Some(&serde_json::json!({"num_modes": 1})));
         train_expert(&mk, 0, &cfg, 3, done.path(), false, &mut |_| {}).unwrap();
         let mut env = mk().unwrap();
-        let (_, which) = evaluate_latest(done.path(), env.as_mut(), 0, 1, 7, 0.0).unwrap();
+        let (_, which) = evaluate_latest(done.path(), env.as_mut(), 0, 1, 7, &[0.0]).unwrap();
         assert_eq!(which, Evaluated::Finished);
         // A second training's first point, put beside the finished expert
         // as a `--force` retraining would leave it.
@@ -901,7 +908,7 @@ mod tests {
             }
         })
         .unwrap();
-        let (_, which) = evaluate_latest(done.path(), env.as_mut(), 0, 1, 7, 0.0).unwrap();
+        let (_, which) = evaluate_latest(done.path(), env.as_mut(), 0, 1, 7, &[0.0]).unwrap();
         assert!(
             matches!(which, Evaluated::ResumePoint { env_steps } if env_steps % 240 == 0),
             "{which:?}"
