@@ -168,6 +168,51 @@ fn checkpoints_restore_the_observation_standardisation() {
     checkpoint_round_trip(true);
 }
 
+/// A discriminator that sees the first 4 observation columns and no action
+/// (`method.disc.obs_columns`, `method.disc.actions`) trains, its body's view
+/// is the observations' standardisation with the other columns at
+/// `inv_std = 0`, and a checkpoint carries that view.
+#[test]
+fn a_discriminator_on_some_columns_trains_and_round_trips() {
+    let d = demos();
+    let mut cfg = tiny("ess-infogail", 3);
+    cfg.total_env_steps = 2000;
+    cfg.set("obs_norm", true).unwrap();
+    cfg.set("method.disc.obs_columns", 4).unwrap();
+    cfg.set("method.disc.actions", false).unwrap();
+    let (_, learner) = train(&cfg, &make_env, &d, None, None, &mut |_| Ok(())).unwrap();
+    let obs = learner.ppo.policy.net.input_norm().cloned().unwrap();
+    let view = learner
+        .disc
+        .as_ref()
+        .unwrap()
+        .body
+        .input_norm()
+        .cloned()
+        .unwrap();
+    assert_eq!(view.inv_std.len(), 10 + 2);
+    assert_eq!(view.inv_std[..4], obs.inv_std[..4]);
+    assert_eq!(view.mean[..10], obs.mean[..]);
+    assert!(
+        view.inv_std[4..].iter().all(|&s| s == 0.0),
+        "{:?}",
+        view.inv_std
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("c.safetensors");
+    learner.to_store(&cfg).unwrap().save(&p).unwrap();
+    let mut back = Learner::new(&cfg, 10, 2, 2, &mut imitate::rng::seeded(99)).unwrap();
+    back.load(&imitate::nn::TensorStore::load(&p).unwrap())
+        .unwrap();
+    assert_eq!(back.disc.unwrap().body.input_norm(), Some(&view));
+    // More columns than the env has: an error naming the key, not a panic.
+    cfg.set("method.disc.obs_columns", 11).unwrap();
+    let e = Learner::new(&cfg, 10, 2, 2, &mut imitate::rng::seeded(1))
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("method.disc.obs_columns"), "{e}");
+}
+
 fn checkpoint_round_trip(obs_norm: bool) {
     let d = demos();
     let mut cfg = tiny("ess-infogail", 3);

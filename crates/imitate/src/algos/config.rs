@@ -45,6 +45,15 @@ pub struct DiscConfig {
     pub weight_reg: f32,
     /// Which Adam steps the shared body (see [`BodyOptimizers`]).
     pub body_optimizers: BodyOptimizers,
+    /// The body (so `D`, `Q^c` and `Q^ε`) sees only the first this many
+    /// observation columns, the others as zeros (0: all). Why: on Humanoid
+    /// `D` tells every policy row from the experts' by the contact forces
+    /// and inertias of its 348 columns, and its reward goes flat; the first
+    /// 45 are the joint positions and velocities.
+    pub obs_columns: usize,
+    /// The body sees the actions (false: a state-only discriminator, which
+    /// cannot tell a noisier policy from the experts by its actions alone).
+    pub actions: bool,
 }
 
 /// How the shared body is optimised. The paper does not say; the authors'
@@ -79,6 +88,8 @@ impl Default for DiscConfig {
             logit_reg: 0.25,
             weight_reg: 5e-4,
             body_optimizers: BodyOptimizers::Shared,
+            obs_columns: 0,
+            actions: true,
         }
     }
 }

@@ -270,8 +270,9 @@ impl DiscStep<'_> {
             // still column dominate it).
             let src = &self.x[b * w..2 * b * w];
             for (o, x) in self.aux_x.chunks_exact_mut(w).zip(src.chunks_exact(w)) {
-                for ((o, x), s) in o.iter_mut().zip(x).zip(&norm.inv_std) {
-                    *o = x + (*o - x) / s;
+                for ((o, x), &s) in o.iter_mut().zip(x).zip(&norm.inv_std) {
+                    // An ignored column (inv_std 0) is not perturbed: D does not see it.
+                    *o = if s > 0.0 { x + (*o - x) / s } else { *x };
                 }
             }
         }

@@ -5,9 +5,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::Result;
+use super::config::DiscConfig;
+use crate::error::{Error, Result};
 use crate::nn::linalg::{add_col_sums, matmul, matmul_start, matmul_tn, transpose, Start};
-use crate::nn::{Activation, Init, Mlp, MlpCache, MlpConfig, TensorStore};
+use crate::nn::{Activation, Init, InputNorm, Mlp, MlpCache, MlpConfig, TensorStore};
 use crate::rng::Rng;
 
 /// Shape of the discriminator.
@@ -118,6 +119,46 @@ impl DiscGrads {
 /// `Some(g)` for a head that exists (its gradient buffer is not empty).
 fn grads_if(g: &mut Vec<f32>) -> Option<&mut Vec<f32>> {
     (!g.is_empty()).then_some(g)
+}
+
+/// What the body sees of its `[obs_dim + act_dim (+ code)]` input under
+/// `cfg.obs_columns` and `cfg.actions`: `norm` (the observations'
+/// standardisation, if any) widened to the observation and action columns,
+/// with `inv_std = 0` on every column the body must not see. `norm` itself
+/// when the body sees everything (so a default run is unchanged).
+pub fn input_view(
+    norm: Option<InputNorm>,
+    obs_dim: usize,
+    act_dim: usize,
+    cfg: &DiscConfig,
+) -> Result<Option<InputNorm>> {
+    if cfg.obs_columns > obs_dim {
+        return Err(Error::config(
+            "method.disc.obs_columns",
+            format!(
+                "{} is more than the env's {obs_dim} observation columns",
+                cfg.obs_columns
+            ),
+        ));
+    }
+    if cfg.obs_columns == 0 && cfg.actions {
+        return Ok(norm);
+    }
+    let seen_obs = if cfg.obs_columns == 0 {
+        obs_dim
+    } else {
+        cfg.obs_columns
+    };
+    let (mut mean, mut inv_std) = match norm {
+        Some(n) => (n.mean, n.inv_std),
+        None => (vec![0.0; obs_dim], vec![1.0; obs_dim]),
+    };
+    // [obs_dim + act_dim]: observations as standardised, actions as they are.
+    mean.resize(obs_dim + act_dim, 0.0);
+    inv_std.resize(obs_dim, 1.0);
+    inv_std.resize(obs_dim + act_dim, if cfg.actions { 1.0 } else { 0.0 });
+    inv_std[seen_obs..obs_dim].iter_mut().for_each(|s| *s = 0.0);
+    Ok(Some(InputNorm { mean, inv_std }))
 }
 
 fn head(input: usize, out: usize, rng: &mut Rng) -> Result<Mlp> {
@@ -470,6 +511,72 @@ pub fn backward_all(disc: &Discriminator, passes: &mut [Backward], grads: &mut D
 mod tests {
     use super::*;
     use crate::rng::{normal, seeded};
+
+    /// The body's view: unchanged by default; with `obs_columns` and
+    /// `actions = false` the hidden columns get `inv_std = 0`, so D's output
+    /// does not move with them and no gradient reaches them; too many
+    /// columns is an error naming the key.
+    #[test]
+    fn the_body_sees_only_the_columns_it_is_given() {
+        let norm = InputNorm {
+            mean: vec![1.0, 2.0, 3.0],
+            inv_std: vec![0.5, 2.0, 4.0],
+        };
+        let all = DiscConfig::default();
+        assert_eq!(
+            input_view(Some(norm.clone()), 3, 2, &all).unwrap(),
+            Some(norm.clone())
+        );
+        assert_eq!(input_view(None, 3, 2, &all).unwrap(), None);
+        let two_obs = DiscConfig {
+            obs_columns: 2,
+            actions: false,
+            ..Default::default()
+        };
+        let v = input_view(Some(norm), 3, 2, &two_obs).unwrap().unwrap();
+        assert_eq!(v.mean, vec![1.0, 2.0, 3.0, 0.0, 0.0]);
+        assert_eq!(v.inv_std, vec![0.5, 2.0, 0.0, 0.0, 0.0]);
+        let obs_only = DiscConfig {
+            obs_columns: 1,
+            ..Default::default()
+        };
+        let v = input_view(None, 3, 2, &obs_only).unwrap().unwrap();
+        assert_eq!(v.inv_std, vec![1.0, 0.0, 0.0, 1.0, 1.0]);
+        let too_many = DiscConfig {
+            obs_columns: 4,
+            ..Default::default()
+        };
+        let e = input_view(None, 3, 2, &too_many).unwrap_err().to_string();
+        assert!(e.contains("method.disc.obs_columns"), "{e}");
+
+        // A discriminator on [3 obs + 2 act] that sees obs 0-1 only.
+        let mut rng = seeded(4);
+        let shape = DiscShape {
+            hidden: vec![6],
+            ..Default::default()
+        };
+        let mut disc = Discriminator::new(5, 2, 1, &shape, &mut rng).unwrap();
+        disc.body
+            .set_input_norm(input_view(None, 3, 2, &two_obs).unwrap())
+            .unwrap();
+        let x: Vec<f32> = (0..10).map(|_| normal(&mut rng)).collect();
+        let mut y = x.clone();
+        for row in y.chunks_exact_mut(5) {
+            row[2..].iter_mut().for_each(|v| *v += 3.0);
+        }
+        let (mut p, mut q) = (DiscPass::default(), DiscPass::default());
+        disc.forward(&x, 2, &mut p);
+        disc.forward(&y, 2, &mut q);
+        assert_eq!(p.d(), q.d());
+        assert_eq!(p.qc(), q.qc());
+        let mut dx = vec![0.0; 10];
+        disc.body
+            .backward_input(&mut p.body, &[1.0; 2 * 6], &mut dx);
+        for row in dx.chunks_exact(5) {
+            assert!(row[..2].iter().all(|g| *g != 0.0), "{row:?}");
+            assert!(row[2..].iter().all(|g| *g == 0.0), "{row:?}");
+        }
+    }
 
     #[test]
     fn head_gradients_reach_the_body() {

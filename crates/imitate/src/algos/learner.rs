@@ -46,13 +46,15 @@ impl Learner {
                 let ppo = Ppo::new(ppo_cfg, obs_dim + latent.dim(), act_dim, rng)?;
                 let qc = if parts.qc_head { num_modes } else { 0 };
                 let cond = if parts.conditional { latent.k } else { 0 };
-                let disc = Discriminator::new(
+                let mut disc = Discriminator::new(
                     obs_dim + act_dim + cond,
                     qc,
                     parts.eps_dim,
                     &method.disc().shape,
                     rng,
                 )?;
+                let view = super::discriminator::input_view(None, obs_dim, act_dim, method.disc())?;
+                disc.body.set_input_norm(view)?;
                 method.build(obs_dim + act_dim, num_modes, rng)?;
                 Ok(Learner {
                     ppo,
@@ -89,8 +91,10 @@ impl Learner {
         let norm = crate::nn::InputNorm::fit(&rows, t.obs_dim, t.obs_dim, 1e-3)?;
         self.ppo.policy.net.set_input_norm(Some(norm.clone()))?;
         self.ppo.value.set_input_norm(Some(norm.clone()))?;
-        if let Some(d) = &mut self.disc {
-            d.body.set_input_norm(Some(norm))?;
+        if let (Some(d), Some(m)) = (&mut self.disc, &self.method) {
+            let view =
+                super::discriminator::input_view(Some(norm), t.obs_dim, t.act_dim, m.disc())?;
+            d.body.set_input_norm(view)?;
         }
         Ok(())
     }

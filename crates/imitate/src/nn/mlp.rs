@@ -109,7 +109,8 @@ pub struct Mlp {
 pub struct InputNorm {
     /// `[m]` column means.
     pub mean: Vec<f32>,
-    /// `[m]` reciprocal column standard deviations (> 0).
+    /// `[m]` reciprocal column standard deviations (≥ 0; 0: the column is
+    /// ignored, the network sees a zero there and no gradient flows back).
     pub inv_std: Vec<f32>,
 }
 
@@ -154,11 +155,11 @@ impl InputNorm {
         if self.mean.len() != self.inv_std.len()
             || !finite(&self.mean)
             || !finite(&self.inv_std)
-            || self.inv_std.iter().any(|&s| s <= 0.0)
+            || self.inv_std.iter().any(|&s| s < 0.0)
         {
             return Err(Error::config(
                 "obs_norm",
-                "input statistics must be finite, of equal length, with inv_std > 0 (NaN in the data?)",
+                "input statistics must be finite, of equal length, with inv_std ≥ 0 (NaN in the data?)",
             ));
         }
         Ok(())
