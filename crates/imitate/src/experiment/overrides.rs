@@ -101,19 +101,92 @@ pub fn from_table<T: DeserializeOwned>(t: Table, what: &str) -> Result<T> {
         .map_err(|e: toml::de::Error| Error::config(what, e.message().to_string()))
 }
 
-/// `cfg` with `key=value` assignments applied strictly.
+/// `cfg` with `key=value` assignments applied strictly. A key the table
+/// lacks may still be a field: an `Option` that is `None` is left out of
+/// the serialised table. So it is tried, and refused with `set`'s error
+/// (naming the keys that exist) if the config does not take it.
 pub fn apply<T: Serialize + DeserializeOwned>(cfg: &T, sets: &[String]) -> Result<T> {
     let mut t = to_table(cfg)?;
     for s in sets {
         let (k, v) = parse_assignment(s)?;
-        set(&mut t, &k, v)?;
+        if let Err(unknown) = set(&mut t, &k, v.clone()) {
+            let mut tried = t.clone();
+            if !insert_leaf(&mut tried, &k, v) {
+                return Err(unknown);
+            }
+            match from_table::<T>(tried.clone(), &k) {
+                Ok(_) => t = tried,
+                Err(e) if e.to_string().contains("unknown field") => return Err(unknown),
+                // A field after all, given a value of the wrong type.
+                Err(e) => return Err(e),
+            }
+        }
     }
     from_table(t, "--set")
+}
+
+/// Inserts `value` at dotted `key` whose parent tables all exist; false if one does not.
+fn insert_leaf(root: &mut Table, key: &str, value: Value) -> bool {
+    let (parents, leaf) = match key.rsplit_once('.') {
+        Some((p, l)) => (p.split('.').collect::<Vec<_>>(), l),
+        None => (vec![], key),
+    };
+    let mut node = root;
+    for p in parents {
+        node = match node.get_mut(p) {
+            Some(Value::Table(t)) => t,
+            _ => return false,
+        };
+    }
+    node.insert(leaf.to_string(), value);
+    true
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An `Option` field that is `None` (absent from the table) can be set;
+    /// an unknown key is still refused with the keys that exist.
+    #[test]
+    fn apply_sets_an_absent_option_and_refuses_unknown_keys() {
+        #[derive(Serialize, serde::Deserialize, Default, Debug, PartialEq)]
+        #[serde(default, deny_unknown_fields)]
+        struct Inner {
+            n: usize,
+            maybe: Option<usize>,
+        }
+        #[derive(Serialize, serde::Deserialize, Default, Debug, PartialEq)]
+        #[serde(default, deny_unknown_fields)]
+        struct Outer {
+            inner: Inner,
+            top: Option<f32>,
+        }
+        let c = apply(
+            &Outer::default(),
+            &["inner.maybe=3".into(), "top=0.5".into(), "inner.n=2".into()],
+        )
+        .unwrap();
+        assert_eq!(
+            c.inner,
+            Inner {
+                n: 2,
+                maybe: Some(3)
+            }
+        );
+        assert_eq!(c.top, Some(0.5));
+        let e = apply(&Outer::default(), &["inner.mayb=3".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown key `mayb`") && e.contains("n"), "{e}");
+        let e = apply(&Outer::default(), &["inner.maybe=\"x\"".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("inner.maybe") && !e.contains("unknown key"),
+            "{e}"
+        );
+    }
 
     fn table(s: &str) -> Table {
         toml::from_str(s).unwrap()

@@ -67,6 +67,13 @@ pub struct ExpertConfig {
     /// (With PPO on Walker2d forward it did not help: the README's expert
     /// section has the figures.)
     pub action_noise: f32,
+    /// Start from the finished PPO expert of this mode in the same folder
+    /// (its policy, value network and observation normaliser; not its
+    /// optimiser state or step count) instead of fresh weights. Why: a
+    /// curriculum. Pusher's far goals lie on the lines from the object
+    /// through its middle goals, which PPO reaches from scratch and the far
+    /// ones not.
+    pub init_mode: Option<usize>,
 }
 
 impl ExpertConfig {
@@ -78,6 +85,12 @@ impl ExpertConfig {
             if self.normalize_obs {
                 return Err(Error::config(
                     "normalize_obs",
+                    "not implemented for SAC experts (train with algo = \"ppo\", or without it)",
+                ));
+            }
+            if self.init_mode.is_some() {
+                return Err(Error::config(
+                    "init_mode",
                     "not implemented for SAC experts (train with algo = \"ppo\", or without it)",
                 ));
             }
@@ -121,6 +134,7 @@ impl Default for ExpertConfig {
             normalize_obs: false,
             resume_every: 20,
             action_noise: 0.0,
+            init_mode: None,
         }
     }
 }
@@ -530,10 +544,22 @@ fn train_ppo_expert(
     let t = Instant::now();
     let (seconds0, point) = run.start()?;
     let (config, make_env) = (run.config, run.make_env);
-    let obs_dim = make_env()?.spec().obs_dim;
+    let spec = make_env()?.spec().clone();
+    let obs_dim = spec.obs_dim;
     let norm = config
         .normalize_obs
         .then(|| Arc::new(Mutex::new(ObsNormalizer::new(obs_dim, 10.0))));
+    // A warm start only where the training begins (a resume has its own weights).
+    let init = match (run.from, config.init_mode) {
+        (None, Some(m)) => {
+            let (st, saved) = warm_start(run.dir, &spec, m, config)?;
+            if let (Some(n), Some(saved)) = (&norm, saved) {
+                *n.lock().expect("normaliser lock") = saved;
+            }
+            Some(st)
+        }
+        _ => None,
+    };
     let mut recent: Vec<f32> = match run.from {
         Some(st) => {
             if let Some(n) = &norm {
@@ -587,6 +613,7 @@ fn train_ppo_expert(
         Some(super::sanity::Resume {
             every: config.resume_every,
             from: run.from,
+            init: init.as_ref(),
             write: &mut write,
         }),
     )?;
@@ -603,6 +630,45 @@ fn train_ppo_expert(
         norm,
         store,
     )
+}
+
+/// The weights and normaliser of the finished PPO expert `dir/mode-M.*` to
+/// start a training of `config` from: refused if it was made for another
+/// env or parameters, by SAC, or with normalisation where `config` has none
+/// (or the other way round). Network shapes are checked as they load.
+fn warm_start(
+    dir: &Path,
+    spec: &EnvSpec,
+    mode: usize,
+    config: &ExpertConfig,
+) -> Result<(TensorStore, Option<ObsNormalizer>)> {
+    let rec = read_record(dir, mode)?;
+    let (weights, path) = expert_paths(dir, mode);
+    if rec.env.id != spec.id || rec.env.params != spec.params || rec.mode != mode {
+        return Err(Error::EnvMismatch {
+            path,
+            expected: format!("{} mode {mode} with params {}", spec.id, spec.params),
+            found: format!(
+                "{} mode {} with params {}",
+                rec.env.id, rec.mode, rec.env.params
+            ),
+        });
+    }
+    let refuse = |why: &str| {
+        Err(Error::config(
+            "init_mode",
+            format!("{}: {why}", path.display()),
+        ))
+    };
+    if rec.config.algo != ExpertAlgo::Ppo {
+        return refuse("trained by SAC; a warm start takes a PPO expert");
+    }
+    if rec.obs_norm.is_some() != config.normalize_obs {
+        return refuse(
+            "its observation normalisation (normalize_obs) differs from this training's",
+        );
+    }
+    Ok((TensorStore::load(&weights)?, rec.obs_norm))
 }
 
 /// Writes an expert's weights and record.
@@ -880,6 +946,48 @@ mod tests {
             .err()
             .unwrap();
         assert!(err.to_string().contains("made for env"), "{err}");
+    }
+
+    /// `init_mode`: a training starts from another mode's finished expert
+    /// (at a learning rate of 1e-12 it ends where that one is), and refuses a
+    /// missing expert or a normalisation setting that differs.
+    #[test]
+    fn a_warm_start_begins_at_the_other_modes_expert() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = ExpertConfig::default();
+        cfg.ppo.n_envs = 4;
+        cfg.ppo.n_steps = 60;
+        cfg.total_env_steps = 240 * 3;
+        cfg.eval_episodes = 2;
+        let mk = || make("trajectory2d", None);
+        let quiet = &mut |_: &TaskRewardProgress| {};
+        train_expert(&mk, 0, &cfg, 1, dir.path(), false, quiet).unwrap();
+        let mut warm = cfg.clone();
+        warm.init_mode = Some(0);
+        warm.ppo.policy_lr = 1e-12;
+        warm.ppo.value_lr = 1e-12;
+        let rec = train_expert(&mk, 1, &warm, 2, dir.path(), false, quiet).unwrap();
+        assert_eq!(rec.config.init_mode, Some(0));
+        let (w0, w1) = (expert_paths(dir.path(), 0).0, expert_paths(dir.path(), 1).0);
+        let (a, b) = (
+            TensorStore::load(&w0).unwrap(),
+            TensorStore::load(&w1).unwrap(),
+        );
+        let w = |st: &TensorStore| st.tensors["policy.0.weight"].1.clone();
+        let most = w(&a)
+            .iter()
+            .zip(&w(&b))
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max);
+        assert!(most < 1e-6, "moved {most} from mode 0's expert");
+        // A mode without an expert, or another normalisation: refused.
+        warm.init_mode = Some(3);
+        let e = train_expert(&mk, 1, &warm, 2, dir.path(), true, quiet).unwrap_err();
+        assert!(e.to_string().contains("mode-3"), "{e}");
+        warm.init_mode = Some(0);
+        warm.normalize_obs = true;
+        let e = train_expert(&mk, 1, &warm, 2, dir.path(), true, quiet).unwrap_err();
+        assert!(e.to_string().contains("normalize_obs"), "{e}");
     }
 
     #[test]

@@ -32,6 +32,9 @@ pub struct Resume<'a> {
     pub every: usize,
     /// A resume point to continue from.
     pub from: Option<&'a TensorStore>,
+    /// Without `from`: policy and value weights to start from instead of
+    /// fresh ones (a warm start; optimisers and step count start anew).
+    pub init: Option<&'a TensorStore>,
     /// Receives each resume point (weights, optimisers, random, env and
     /// rollout states, `resume.iterations`) after iteration `it`, to add the
     /// caller's own state and write it.
@@ -93,6 +96,13 @@ pub fn train_on_task_reward_from(
     let mut ppo = Ppo::new(config.clone(), spec.obs_dim, spec.act_dim, &mut rng)?;
     let mut ro = Rollout::new(config.n_envs, config.n_steps, spec.obs_dim, spec.act_dim, 0);
     let mut first = 0;
+    if let Some(st) = resume
+        .as_ref()
+        .and_then(|r| r.from.is_none().then_some(r.init))
+        .flatten()
+    {
+        ppo.load_from(st)?;
+    }
     if let Some(st) = resume.as_ref().and_then(|r| r.from) {
         ppo.load_from(st)?;
         ppo.load_optimizers(st)?;
