@@ -213,6 +213,51 @@ fn a_discriminator_on_some_columns_trains_and_round_trips() {
     assert!(e.to_string().contains("method.disc.obs_columns"), "{e}");
 }
 
+/// `bc_init_epochs`: cloning before the adversarial training lowers the
+/// regression error epoch by epoch, moves the policy's deterministic action
+/// toward the experts', and a run with it trains.
+#[test]
+fn cloning_gives_the_policy_a_head_start() {
+    let d = demos();
+    let cfg = tiny("ess-infogail", 3);
+    let fresh = || Learner::new(&cfg, 10, 2, 2, &mut imitate::rng::seeded(5)).unwrap();
+    let gap = |l: &mut Learner| -> f32 {
+        // Mean |deterministic action − expert action| over the first 200 rows, code 0.
+        let t = &d.data;
+        use imitate::rl::LatentSource;
+        let ld = l.latent.dim();
+        let x: Vec<f32> = (0..200)
+            .flat_map(|i| {
+                let mut r = t.obs[i * 10..(i + 1) * 10].to_vec();
+                r.extend((0..ld).map(|j| if j == 0 { 1.0 } else { 0.0 }));
+                r
+            })
+            .collect();
+        let (mut u, mut a, mut lp) = (vec![0.0; 400], vec![0.0; 400], vec![0.0; 200]);
+        let mut rng = imitate::rng::seeded(0);
+        l.ppo
+            .policy
+            .act(&x, 200, true, &mut rng, &mut u, &mut a, &mut lp);
+        a.iter()
+            .zip(&t.actions[..400])
+            .map(|(p, e)| (p - e).abs())
+            .sum::<f32>()
+            / 400.0
+    };
+    let mut before = fresh();
+    let g0 = gap(&mut before);
+    let (mut one, mut ten) = (fresh(), fresh());
+    let e1 = imitate::algos::bc::pretrain(&mut one, &d, 1, 7).unwrap();
+    let e10 = imitate::algos::bc::pretrain(&mut ten, &d, 10, 7).unwrap();
+    assert!(e10 < e1, "error after 10 epochs {e10}, after 1 {e1}");
+    let g10 = gap(&mut ten);
+    assert!(g10 < 0.5 * g0, "action gap {g0} -> {g10}");
+    let mut with = cfg.clone();
+    with.total_env_steps = 2000;
+    with.set("bc_init_epochs", 3).unwrap();
+    train(&with, &make_env, &d, None, None, &mut |_| Ok(())).unwrap();
+}
+
 fn checkpoint_round_trip(obs_norm: bool) {
     let d = demos();
     let mut cfg = tiny("ess-infogail", 3);

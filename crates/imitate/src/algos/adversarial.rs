@@ -68,6 +68,15 @@ impl AdversarialTrainer {
         if cfg.obs_norm {
             learner.set_obs_norm(demos)?;
         }
+        if cfg.bc_init_epochs > 0 {
+            // Its own random stream: the training's stays as without it.
+            super::bc::pretrain(
+                &mut learner,
+                demos,
+                cfg.bc_init_epochs,
+                child_seed(cfg.seed, 3),
+            )?;
+        }
         let method = learner.method.as_ref().expect("an adversarial method");
         let parts = method.parts();
         let ex = ExpertData::new(demos, &parts, &cfg.algo, spec.num_modes)?;

@@ -81,16 +81,130 @@ impl MethodConfig for BcConfig {
 pub struct BcTrainer {
     cfg: BcConfig,
     learner: Learner,
+    cloning: Cloning,
+    rng: Rng,
+}
+
+/// Regression of a policy's mean onto expert actions, an epoch at a time:
+/// `bc`'s training, and the head start of an adversarial one
+/// ([`pretrain`]).
+pub struct Cloning {
     rows: Transitions,
     /// `[n, act]` targets in the pre-squash space of the policy.
     target: Vec<f32>,
+    /// A row's code is its label where it has one (else drawn at random).
+    use_labels: bool,
+    batch: usize,
     opt: Adam,
     cache: MlpCache,
     grads: Vec<f32>,
     order: Vec<usize>,
-    rng: Rng,
-    obs_dim: usize,
-    act_dim: usize,
+}
+
+impl Cloning {
+    /// Cloning of `rows` into `policy`, Adam at `lr` on minibatches of `batch`.
+    pub fn new(
+        rows: Transitions,
+        policy: &crate::rl::GaussianPolicy,
+        use_labels: bool,
+        batch: usize,
+        lr: f32,
+    ) -> Self {
+        let target = rows
+            .actions
+            .iter()
+            .map(|&x| match policy.squash {
+                Squash::Tanh => x.clamp(-0.999, 0.999).atanh(),
+                Squash::Clip => x,
+            })
+            .collect();
+        let net = &policy.net;
+        Cloning {
+            opt: Adam::new(AdamConfig::lr(lr), net.num_params()),
+            grads: net.zero_grads(),
+            order: (0..rows.len()).collect(),
+            rows,
+            target,
+            use_labels,
+            batch,
+            cache: MlpCache::default(),
+        }
+    }
+
+    /// One pass over the rows in a fresh random order; the mean squared error.
+    /// `latent`: the policy's latent space (one-hot code, ε at 0).
+    pub fn epoch(
+        &mut self,
+        policy: &mut crate::rl::GaussianPolicy,
+        latent: &crate::rl::LatentSpace,
+        rng: &mut Rng,
+    ) -> f32 {
+        let (d, a, k) = (self.rows.obs_dim, self.rows.act_dim, latent.k);
+        let ld = latent.dim();
+        self.order.shuffle(rng);
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        let (mut total, mut n_mb) = (0.0, 0);
+        for chunk in self.order.chunks(self.batch) {
+            x.clear();
+            y.clear();
+            for &i in chunk {
+                x.extend_from_slice(&self.rows.obs[i * d..(i + 1) * d]);
+                let label = self.rows.label[i];
+                let code = if self.use_labels && label >= 0 {
+                    label as usize
+                } else {
+                    rng.gen_range(0..k.max(1))
+                };
+                x.extend((0..ld).map(|j| if j < k && j == code { 1.0 } else { 0.0 }));
+                y.extend_from_slice(&self.target[i * a..(i + 1) * a]);
+            }
+            // [m, obs + latent] -> mean [m, act]
+            let mean = policy
+                .net
+                .forward(&x, chunk.len(), &mut self.cache)
+                .to_vec();
+            let mut dy = vec![0.0; mean.len()];
+            total += mse(&mean, &y, 1.0, &mut dy);
+            n_mb += 1;
+            self.grads.fill(0.0);
+            policy
+                .net
+                .backward(&mut self.cache, &dy, &mut self.grads, None);
+            self.opt.step(&mut policy.net.params, &self.grads);
+        }
+        total / n_mb.max(1) as f32
+    }
+}
+
+/// Behaviour cloning of `learner`'s policy mean on every expert row outside
+/// the held-back split (labeled rows with their label as the code, the
+/// others with a random one), `epochs` passes, before an adversarial
+/// training (`TrainConfig::bc_init_epochs`). Why: a Humanoid policy from
+/// scratch falls within ~20 steps and PPO needs millions of steps to stand,
+/// while cloning alone stands for 150-200. Returns the last epoch's error.
+pub fn pretrain(learner: &mut Learner, demos: &DemoSet, epochs: usize, seed: u64) -> Result<f32> {
+    let idx: Vec<usize> = (0..demos.data.len())
+        .filter(|&i| demos.data.split[i] != Split::HeldBack as u8)
+        .collect();
+    if idx.is_empty() {
+        return Err(demos.error("bc_init_epochs: no expert rows outside the held-back split"));
+    }
+    let rows = demos.data.select(&idx);
+    let d = BcConfig::default();
+    let mut c = Cloning::new(rows, &learner.ppo.policy, true, d.batch, d.lr);
+    let mut rng = seeded(seed);
+    let mut err = f32::NAN;
+    for epoch in 0..epochs {
+        err = c.epoch(&mut learner.ppo.policy, &learner.latent, &mut rng);
+        ensure_finite("bc_init", epoch, "the regression loss", &[err])?;
+    }
+    ensure_finite(
+        "bc_init",
+        epochs,
+        "the policy's weights",
+        &learner.ppo.policy.net.params,
+    )?;
+    Ok(err)
 }
 
 impl BcTrainer {
@@ -102,27 +216,12 @@ impl BcTrainer {
         if cfg.obs_norm {
             learner.set_obs_norm(demos)?;
         }
-        let target = rows
-            .actions
-            .iter()
-            .map(|&x| match learner.ppo.policy.squash {
-                Squash::Tanh => x.clamp(-0.999, 0.999).atanh(),
-                Squash::Clip => x,
-            })
-            .collect();
-        let net = &learner.ppo.policy.net;
+        let cloning = Cloning::new(rows, &learner.ppo.policy, bc.per_mode, bc.batch, bc.lr);
         Ok(BcTrainer {
-            opt: Adam::new(AdamConfig::lr(bc.lr), net.num_params()),
-            grads: net.zero_grads(),
-            order: (0..rows.len()).collect(),
             cfg: bc,
             learner,
-            rows,
-            target,
-            cache: MlpCache::default(),
+            cloning,
             rng,
-            obs_dim: spec.obs_dim,
-            act_dim: spec.act_dim,
         })
     }
 
@@ -173,42 +272,13 @@ impl Trainer for BcTrainer {
 
     fn iterate(&mut self, epoch: usize) -> Result<(IterRecord, PhaseTimes)> {
         let t0 = Instant::now();
-        let (d, a, k) = (self.obs_dim, self.act_dim, self.learner.latent.k);
-        let ld = self.learner.latent.dim();
-        let policy = &mut self.learner.ppo.policy;
-        self.order.shuffle(&mut self.rng);
-        let (mut x, mut y) = (Vec::new(), Vec::new());
-        let (mut total, mut n_mb) = (0.0, 0);
-        for chunk in self.order.chunks(self.cfg.batch) {
-            x.clear();
-            y.clear();
-            for &i in chunk {
-                x.extend_from_slice(&self.rows.obs[i * d..(i + 1) * d]);
-                let code = if self.cfg.per_mode {
-                    self.rows.label[i] as usize
-                } else {
-                    self.rng.gen_range(0..k.max(1))
-                };
-                x.extend((0..ld).map(|j| if j < k && j == code { 1.0 } else { 0.0 }));
-                y.extend_from_slice(&self.target[i * a..(i + 1) * a]);
-            }
-            // [m, obs + latent] -> mean [m, act]
-            let mean = policy
-                .net
-                .forward(&x, chunk.len(), &mut self.cache)
-                .to_vec();
-            let mut dy = vec![0.0; mean.len()];
-            total += mse(&mean, &y, 1.0, &mut dy);
-            n_mb += 1;
-            self.grads.fill(0.0);
-            policy
-                .net
-                .backward(&mut self.cache, &dy, &mut self.grads, None);
-            self.opt.step(&mut policy.net.params, &self.grads);
-        }
+        let learner = &mut self.learner;
+        let err = self
+            .cloning
+            .epoch(&mut learner.ppo.policy, &learner.latent, &mut self.rng);
         let mut rec = IterRecord {
             iteration: epoch,
-            bc_mse: total / n_mb.max(1) as f32,
+            bc_mse: err,
             ..Default::default()
         };
         rec.set_prior(&self.learner.latent.probs());
@@ -240,26 +310,26 @@ impl Trainer for BcTrainer {
     }
 
     fn save_state(&self, store: &mut TensorStore) -> Result<()> {
-        self.opt.save_into(store, "opt.bc");
+        self.cloning.opt.save_into(store, "opt.bc");
         store.put_json("state.rng", serde_json::json!(self.rng.state()));
         // The shuffle of each epoch permutes the last one's order.
-        store.put_json("state.order", serde_json::json!(self.order));
+        store.put_json("state.order", serde_json::json!(self.cloning.order));
         Ok(())
     }
 
     fn load_state(&mut self, store: &TensorStore) -> Result<()> {
-        self.opt.load_from(store, "opt.bc")?;
+        self.cloning.opt.load_from(store, "opt.bc")?;
         self.rng = store.get_rng("state.rng")?;
         let order: Vec<usize> = store.get_json("state.order")?;
         let mut sorted = order.clone();
         sorted.sort_unstable();
-        if sorted != (0..self.rows.len()).collect::<Vec<_>>() {
+        if sorted != (0..self.cloning.rows.len()).collect::<Vec<_>>() {
             return Err(crate::Error::config(
                 "resume",
                 "the saved row order does not fit these demonstrations",
             ));
         }
-        self.order = order;
+        self.cloning.order = order;
         Ok(())
     }
 }

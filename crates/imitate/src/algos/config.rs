@@ -175,6 +175,11 @@ pub struct TrainConfig {
     /// reward (see [`super::losses::Absorbing`]; `zero`: the paper's).
     #[serde(default)]
     pub absorbing: super::losses::Absorbing,
+    /// Epochs of behaviour cloning of the policy's mean on the expert rows
+    /// before an adversarial training starts (0: none, the paper's); see
+    /// [`super::bc::pretrain`].
+    #[serde(default)]
+    pub bc_init_epochs: usize,
     /// The method's settings: the fields of its config struct (see its module).
     pub method: Table,
     /// PPO settings.
@@ -209,6 +214,7 @@ impl TrainConfig {
             demos: None,
             obs_norm: false,
             absorbing: Default::default(),
+            bc_init_epochs: 0,
             method: (super::entry(algo)?.defaults)(),
             ppo: PpoConfig::default(),
             eval: EvalConfig::default(),
