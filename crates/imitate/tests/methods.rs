@@ -247,15 +247,34 @@ fn cloning_gives_the_policy_a_head_start() {
     let mut before = fresh();
     let g0 = gap(&mut before);
     let (mut one, mut ten) = (fresh(), fresh());
-    let e1 = imitate::algos::bc::pretrain(&mut one, &d, 1, 7).unwrap();
-    let e10 = imitate::algos::bc::pretrain(&mut ten, &d, 10, 7).unwrap();
+    let e1 = imitate::algos::bc::pretrain(&mut one, &d, 1, 7, None).unwrap();
+    let e10 = imitate::algos::bc::pretrain(&mut ten, &d, 10, 7, None).unwrap();
     assert!(e10 < e1, "error after 10 epochs {e10}, after 1 {e1}");
     let g10 = gap(&mut ten);
     assert!(g10 < 0.5 * g0, "action gap {g0} -> {g10}");
     let mut with = cfg.clone();
     with.total_env_steps = 2000;
     with.set("bc_init_epochs", 3).unwrap();
+    with.set("bc_init_pseudo_labels", true).unwrap();
     train(&with, &make_env, &d, None, None, &mut |_| Ok(())).unwrap();
+    // Pseudo-labels from the labeled rows alone: labeled rows keep their
+    // label, and the unlabeled rows' codes are mostly their true modes.
+    let t = &d.data;
+    let codes = imitate::algos::bc::pseudo_labels(&d, &with.classifier).unwrap();
+    let lab = imitate::data::Split::Labeled as u8;
+    let (mut right, mut n) = (0, 0);
+    for i in 0..t.len() {
+        if t.split[i] == lab && t.label[i] >= 0 {
+            assert_eq!(codes[i], t.label[i]);
+        } else if t.mode[i] >= 0 {
+            n += 1;
+            right += usize::from(codes[i] == t.mode[i]);
+        }
+    }
+    assert!(
+        n > 0 && right as f64 > 0.9 * n as f64,
+        "{right} of {n} unlabeled rows"
+    );
 }
 
 fn checkpoint_round_trip(obs_norm: bool) {

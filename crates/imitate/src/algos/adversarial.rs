@@ -70,12 +70,9 @@ impl AdversarialTrainer {
         }
         if cfg.bc_init_epochs > 0 {
             // Its own random stream: the training's stays as without it.
-            super::bc::pretrain(
-                &mut learner,
-                demos,
-                cfg.bc_init_epochs,
-                child_seed(cfg.seed, 3),
-            )?;
+            let pseudo = cfg.bc_init_pseudo_labels.then_some(&cfg.classifier);
+            let seed = child_seed(cfg.seed, 3);
+            super::bc::pretrain(&mut learner, demos, cfg.bc_init_epochs, seed, pseudo)?;
         }
         let method = learner.method.as_ref().expect("an adversarial method");
         let parts = method.parts();

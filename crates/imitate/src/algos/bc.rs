@@ -182,14 +182,25 @@ impl Cloning {
 /// training (`TrainConfig::bc_init_epochs`). Why: a Humanoid policy from
 /// scratch falls within ~20 steps and PPO needs millions of steps to stand,
 /// while cloning alone stands for 150-200. Returns the last epoch's error.
-pub fn pretrain(learner: &mut Learner, demos: &DemoSet, epochs: usize, seed: u64) -> Result<f32> {
+/// With `pseudo`, the unlabeled rows' codes are [`pseudo_labels`] instead.
+pub fn pretrain(
+    learner: &mut Learner,
+    demos: &DemoSet,
+    epochs: usize,
+    seed: u64,
+    pseudo: Option<&crate::metrics::ClassifierConfig>,
+) -> Result<f32> {
     let idx: Vec<usize> = (0..demos.data.len())
         .filter(|&i| demos.data.split[i] != Split::HeldBack as u8)
         .collect();
     if idx.is_empty() {
         return Err(demos.error("bc_init_epochs: no expert rows outside the held-back split"));
     }
-    let rows = demos.data.select(&idx);
+    let mut rows = demos.data.select(&idx);
+    if let Some(c) = pseudo {
+        let codes = pseudo_labels(demos, c)?;
+        rows.label = idx.iter().map(|&i| codes[i]).collect();
+    }
     let d = BcConfig::default();
     let mut c = Cloning::new(rows, &learner.ppo.policy, true, d.batch, d.lr);
     let mut rng = seeded(seed);
@@ -332,4 +343,49 @@ impl Trainer for BcTrainer {
         self.cloning.order = order;
         Ok(())
     }
+}
+
+/// A code for every row of `demos`: its label where it has one; elsewhere
+/// the most frequent prediction over the row's episode (a demonstration
+/// episode shows one mode) of a classifier trained on the labeled rows
+/// alone, with their labels (never the ground-truth modes). Why: cloning
+/// with random codes on the unlabeled rows gives every code the same
+/// behaviour, and the labeled rows alone (2% on Humanoid) are too few to
+/// clone from.
+pub fn pseudo_labels(demos: &DemoSet, cfg: &crate::metrics::ClassifierConfig) -> Result<Vec<i64>> {
+    let d = &demos.data;
+    let labeled: Vec<usize> = (0..d.len())
+        .filter(|&i| d.split[i] == Split::Labeled as u8 && d.label[i] >= 0)
+        .collect();
+    let mut sub = d.select(&labeled);
+    sub.mode = sub.label.clone();
+    let set = DemoSet {
+        data: sub,
+        ..demos.clone_meta()
+    };
+    let mut clf = crate::metrics::BehaviourClassifier::train(&set, cfg, &mut |_, _| {})
+        .map_err(|e| demos.error(format!("bc_init_pseudo_labels: {e}")))?;
+    let pred = clf.predict(&crate::metrics::classifier::features(
+        &d.next_obs,
+        &d.actions,
+        d.obs_dim,
+        d.act_dim,
+    ));
+    // Votes per episode: [episode id] -> counts per mode.
+    let mut votes: std::collections::HashMap<i64, Vec<usize>> = Default::default();
+    for (i, &p) in pred.iter().enumerate() {
+        votes
+            .entry(d.episode[i])
+            .or_insert_with(|| vec![0; demos.num_modes.max(p + 1)])[p] += 1;
+    }
+    Ok((0..d.len())
+        .map(|i| {
+            if d.label[i] >= 0 && d.split[i] == Split::Labeled as u8 {
+                return d.label[i];
+            }
+            let v = &votes[&d.episode[i]];
+            crate::metrics::classifier::argmax(&v.iter().map(|&c| c as f32).collect::<Vec<_>>())
+                as i64
+        })
+        .collect())
 }

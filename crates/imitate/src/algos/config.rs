@@ -180,6 +180,11 @@ pub struct TrainConfig {
     /// [`super::bc::pretrain`].
     #[serde(default)]
     pub bc_init_epochs: usize,
+    /// With `bc_init_epochs`: the unlabeled rows' codes are pseudo-labels
+    /// from a classifier trained on the labeled rows (see
+    /// [`super::bc::pseudo_labels`]) instead of random codes.
+    #[serde(default)]
+    pub bc_init_pseudo_labels: bool,
     /// The method's settings: the fields of its config struct (see its module).
     pub method: Table,
     /// PPO settings.
@@ -215,6 +220,7 @@ impl TrainConfig {
             obs_norm: false,
             absorbing: Default::default(),
             bc_init_epochs: 0,
+            bc_init_pseudo_labels: false,
             method: (super::entry(algo)?.defaults)(),
             ppo: PpoConfig::default(),
             eval: EvalConfig::default(),

@@ -207,6 +207,20 @@ pub struct DemoSet {
     pub source: Option<PathBuf>,
 }
 
+impl DemoSet {
+    /// The same env, info and source with no rows: a base for a subset.
+    pub fn clone_meta(&self) -> DemoSet {
+        DemoSet {
+            env_id: self.env_id.clone(),
+            env_params: self.env_params.clone(),
+            num_modes: self.num_modes,
+            data: Transitions::new(self.data.obs_dim, self.data.act_dim),
+            info: self.info.clone(),
+            source: self.source.clone(),
+        }
+    }
+}
+
 fn take(arrays: &mut BTreeMap<String, Array>, key: &str, path: &Path) -> Result<Array> {
     arrays.remove(key).ok_or_else(|| {
         Error::format(
