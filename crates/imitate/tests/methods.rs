@@ -263,12 +263,12 @@ fn cloning_gives_the_policy_a_head_start() {
     let codes = imitate::algos::bc::pseudo_labels(&d, &with.classifier).unwrap();
     let lab = imitate::data::Split::Labeled as u8;
     let (mut right, mut n) = (0, 0);
-    for i in 0..t.len() {
+    for (i, &code) in codes.iter().enumerate() {
         if t.split[i] == lab && t.label[i] >= 0 {
-            assert_eq!(codes[i], t.label[i]);
+            assert_eq!(code, t.label[i]);
         } else if t.mode[i] >= 0 {
             n += 1;
-            right += usize::from(codes[i] == t.mode[i]);
+            right += usize::from(code == t.mode[i]);
         }
     }
     assert!(
