@@ -168,6 +168,17 @@ fn checkpoints_restore_the_observation_standardisation() {
     checkpoint_round_trip(true);
 }
 
+/// `learner` written to a checkpoint file and read into fresh networks.
+fn reloaded(learner: &Learner, cfg: &TrainConfig) -> Learner {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("c.safetensors");
+    learner.to_store(cfg).unwrap().save(&p).unwrap();
+    let mut back = Learner::new(cfg, 10, 2, 2, &mut imitate::rng::seeded(99)).unwrap();
+    back.load(&imitate::nn::TensorStore::load(&p).unwrap())
+        .unwrap();
+    back
+}
+
 /// A discriminator that sees the first 4 observation columns and no action
 /// (`method.disc.obs_columns`, `method.disc.actions`) trains, its body's view
 /// is the observations' standardisation with the other columns at
@@ -198,12 +209,7 @@ fn a_discriminator_on_some_columns_trains_and_round_trips() {
         "{:?}",
         view.inv_std
     );
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("c.safetensors");
-    learner.to_store(&cfg).unwrap().save(&p).unwrap();
-    let mut back = Learner::new(&cfg, 10, 2, 2, &mut imitate::rng::seeded(99)).unwrap();
-    back.load(&imitate::nn::TensorStore::load(&p).unwrap())
-        .unwrap();
+    let back = reloaded(&learner, &cfg);
     assert_eq!(back.disc.unwrap().body.input_norm(), Some(&view));
     // More columns than the env has: an error naming the key, not a panic.
     cfg.set("method.disc.obs_columns", 11).unwrap();
@@ -299,12 +305,7 @@ fn checkpoint_round_trip(obs_norm: bool) {
         assert_eq!(learner.ppo.value.input_norm(), Some(n));
         assert_eq!(learner.disc.as_ref().unwrap().body.input_norm(), Some(n));
     }
-    let dir = tempfile::tempdir().unwrap();
-    let p = dir.path().join("c.safetensors");
-    learner.to_store(&cfg).unwrap().save(&p).unwrap();
-    let mut back = Learner::new(&cfg, 10, 2, 2, &mut imitate::rng::seeded(99)).unwrap();
-    back.load(&imitate::nn::TensorStore::load(&p).unwrap())
-        .unwrap();
+    let mut back = reloaded(&learner, &cfg);
     assert_eq!(back.ppo.policy.net.params, learner.ppo.policy.net.params);
     assert_eq!(back.ppo.policy.net.input_norm().cloned(), norm);
     assert_eq!(back.latent.theta, learner.latent.theta);

@@ -632,16 +632,13 @@ fn train_ppo_expert(
     )
 }
 
-/// The weights and normaliser of the finished PPO expert `dir/mode-M.*` to
-/// start a training of `config` from: refused if it was made for another
-/// env or parameters, by SAC, or with normalisation where `config` has none
-/// (or the other way round). Network shapes are checked as they load.
-fn warm_start(
+/// The record of `dir/mode-K.*` with the paths of its weights and record,
+/// refused if it was made for another env, other parameters or another mode.
+fn read_checked(
     dir: &Path,
     spec: &EnvSpec,
     mode: usize,
-    config: &ExpertConfig,
-) -> Result<(TensorStore, Option<ObsNormalizer>)> {
+) -> Result<(ExpertRecord, PathBuf, PathBuf)> {
     let rec = read_record(dir, mode)?;
     let (weights, path) = expert_paths(dir, mode);
     if rec.env.id != spec.id || rec.env.params != spec.params || rec.mode != mode {
@@ -654,6 +651,20 @@ fn warm_start(
             ),
         });
     }
+    Ok((rec, weights, path))
+}
+
+/// The weights and normaliser of the finished PPO expert `dir/mode-M.*` to
+/// start a training of `config` from: refused if it was made for another
+/// env or parameters, by SAC, or with normalisation where `config` has none
+/// (or the other way round). Network shapes are checked as they load.
+fn warm_start(
+    dir: &Path,
+    spec: &EnvSpec,
+    mode: usize,
+    config: &ExpertConfig,
+) -> Result<(TensorStore, Option<ObsNormalizer>)> {
+    let (rec, weights, path) = read_checked(dir, spec, mode)?;
     let refuse = |why: &str| {
         Err(Error::config(
             "init_mode",
@@ -802,18 +813,7 @@ fn load_policy(
     spec: &EnvSpec,
     mode: usize,
 ) -> Result<(GaussianPolicy, Option<ObsNormalizer>)> {
-    let rec = read_record(dir, mode)?;
-    let (weights, path) = expert_paths(dir, mode);
-    if rec.env.id != spec.id || rec.env.params != spec.params || rec.mode != mode {
-        return Err(Error::EnvMismatch {
-            path,
-            expected: format!("{} mode {mode} with params {}", spec.id, spec.params),
-            found: format!(
-                "{} mode {} with params {}",
-                rec.env.id, rec.mode, rec.env.params
-            ),
-        });
-    }
+    let (rec, weights, path) = read_checked(dir, spec, mode)?;
     let mut p = GaussianPolicy::new(spec.obs_dim, spec.act_dim, &rec.policy, &mut seeded(0))?;
     p.load_from(&TensorStore::load(&weights)?)?;
     if let Some(n) = &rec.obs_norm {
@@ -915,14 +915,20 @@ mod tests {
     use super::*;
     use crate::env::make;
 
-    #[test]
-    fn an_expert_round_trips_and_refuses_another_env() {
-        let dir = tempfile::tempdir().unwrap();
+    /// PPO on 4 envs × 60 steps for 3 iterations, 2 evaluation episodes.
+    fn tiny() -> ExpertConfig {
         let mut cfg = ExpertConfig::default();
         cfg.ppo.n_envs = 4;
         cfg.ppo.n_steps = 60;
         cfg.total_env_steps = 240 * 3;
         cfg.eval_episodes = 2;
+        cfg
+    }
+
+    #[test]
+    fn an_expert_round_trips_and_refuses_another_env() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = tiny();
         let spec = make("trajectory2d", None).unwrap().spec().clone();
         let mk = || make("trajectory2d", None);
         for m in 0..spec.num_modes {
@@ -954,11 +960,7 @@ mod tests {
     #[test]
     fn a_warm_start_begins_at_the_other_modes_expert() {
         let dir = tempfile::tempdir().unwrap();
-        let mut cfg = ExpertConfig::default();
-        cfg.ppo.n_envs = 4;
-        cfg.ppo.n_steps = 60;
-        cfg.total_env_steps = 240 * 3;
-        cfg.eval_episodes = 2;
+        let cfg = tiny();
         let mk = || make("trajectory2d", None);
         let quiet = &mut |_: &TaskRewardProgress| {};
         train_expert(&mk, 0, &cfg, 1, dir.path(), false, quiet).unwrap();
