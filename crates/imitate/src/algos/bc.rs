@@ -372,11 +372,15 @@ pub fn pseudo_labels(demos: &DemoSet, cfg: &crate::metrics::ClassifierConfig) ->
         d.act_dim,
     ));
     // Votes per episode: [episode id] -> counts per mode.
+    let k = pred
+        .iter()
+        .map(|&p| p + 1)
+        .max()
+        .unwrap_or(0)
+        .max(demos.num_modes);
     let mut votes: std::collections::HashMap<i64, Vec<usize>> = Default::default();
     for (i, &p) in pred.iter().enumerate() {
-        votes
-            .entry(d.episode[i])
-            .or_insert_with(|| vec![0; demos.num_modes.max(p + 1)])[p] += 1;
+        votes.entry(d.episode[i]).or_insert_with(|| vec![0; k])[p] += 1;
     }
     Ok((0..d.len())
         .map(|i| {
