@@ -82,17 +82,16 @@ impl ExpertConfig {
         self.ppo.validate()?;
         if self.algo == ExpertAlgo::Sac {
             self.sac.validate()?;
-            if self.normalize_obs {
-                return Err(Error::config(
-                    "normalize_obs",
-                    "not implemented for SAC experts (train with algo = \"ppo\", or without it)",
-                ));
-            }
-            if self.init_mode.is_some() {
-                return Err(Error::config(
-                    "init_mode",
-                    "not implemented for SAC experts (train with algo = \"ppo\", or without it)",
-                ));
+            for (key, set) in [
+                ("normalize_obs", self.normalize_obs),
+                ("init_mode", self.init_mode.is_some()),
+            ] {
+                if set {
+                    return Err(Error::config(
+                        key,
+                        "not implemented for SAC experts (train with algo = \"ppo\", or without it)",
+                    ));
+                }
             }
         }
         crate::error::at_least("total_env_steps", self.total_env_steps, 1)?;

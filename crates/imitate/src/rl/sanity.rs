@@ -96,15 +96,11 @@ pub fn train_on_task_reward_from(
     let mut ppo = Ppo::new(config.clone(), spec.obs_dim, spec.act_dim, &mut rng)?;
     let mut ro = Rollout::new(config.n_envs, config.n_steps, spec.obs_dim, spec.act_dim, 0);
     let mut first = 0;
-    if let Some(st) = resume
-        .as_ref()
-        .and_then(|r| r.from.is_none().then_some(r.init))
-        .flatten()
-    {
+    // Weights from the resume point, else from the warm start, if any.
+    if let Some(st) = resume.as_ref().and_then(|r| r.from.or(r.init)) {
         ppo.load_from(st)?;
     }
     if let Some(st) = resume.as_ref().and_then(|r| r.from) {
-        ppo.load_from(st)?;
         ppo.load_optimizers(st)?;
         rng = st.get_rng("state.rng")?;
         venv.set_state(&st.get_json::<serde_json::Value>("state.envs")?)?;
