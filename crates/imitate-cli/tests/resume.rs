@@ -161,7 +161,11 @@ fn kill_and_resume(demos: &[&str], extra: &[&str]) {
 
 #[test]
 fn a_run_killed_at_random_points_resumes_to_the_same_end() {
-    kill_and_resume(&["--per-mode", "600", "--label-fraction", "0.05"], &[]);
+    // With the cloning steps (`bc_steps`): their Adam and random stream are part of the resume point.
+    kill_and_resume(
+        &["--per-mode", "600", "--label-fraction", "0.05"],
+        &["--set", "bc_steps=4", "--set", "bc_init_pseudo_labels=true"],
+    );
 }
 
 /// The MuJoCo envs' state (positions, velocities, the solver's warm start,

@@ -252,9 +252,15 @@ fn cloning_gives_the_policy_a_head_start() {
     };
     let mut before = fresh();
     let g0 = gap(&mut before);
-    let (mut one, mut ten) = (fresh(), fresh());
-    let e1 = imitate::algos::bc::pretrain(&mut one, &d, 1, 7, None).unwrap();
-    let e10 = imitate::algos::bc::pretrain(&mut ten, &d, 10, 7, None).unwrap();
+    let pretrained = |epochs| {
+        let mut l = fresh();
+        let mut c = imitate::algos::bc::adversarial_cloning(&l, &d, 1e-3, None).unwrap();
+        let mut rng = imitate::rng::seeded(7);
+        let e = imitate::algos::bc::pretrain(&mut l, &mut c, epochs, &mut rng).unwrap();
+        (l, e)
+    };
+    let (_, e1) = pretrained(1);
+    let (mut ten, e10) = pretrained(10);
     assert!(e10 < e1, "error after 10 epochs {e10}, after 1 {e1}");
     let g10 = gap(&mut ten);
     assert!(g10 < 0.5 * g0, "action gap {g0} -> {g10}");
@@ -262,7 +268,19 @@ fn cloning_gives_the_policy_a_head_start() {
     with.total_env_steps = 2000;
     with.set("bc_init_epochs", 3).unwrap();
     with.set("bc_init_pseudo_labels", true).unwrap();
-    train(&with, &make_env, &d, None, None, &mut |_| Ok(())).unwrap();
+    let (_, mut after_init) = train(&with, &make_env, &d, None, None, &mut |_| Ok(())).unwrap();
+    // Cloning steps after every PPO update (`bc_steps`) keep the policy
+    // nearer the experts than the head start alone, and are logged.
+    with.set("bc_steps", 20).unwrap();
+    let mut mse = Vec::new();
+    let (_, mut held) = train(&with, &make_env, &d, None, None, &mut |r| {
+        mse.push(r.record.bc_mse);
+        Ok(())
+    })
+    .unwrap();
+    assert!(!mse.is_empty() && mse.iter().all(|e| e.is_finite()), "{mse:?}");
+    let (g_init, g_held) = (gap(&mut after_init), gap(&mut held));
+    assert!(g_held < g_init, "action gap with bc_steps {g_held}, without {g_init}");
     // Pseudo-labels from the labeled rows alone: labeled rows keep their
     // label, and the unlabeled rows' codes are mostly their true modes.
     let t = &d.data;

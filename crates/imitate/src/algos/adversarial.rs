@@ -12,6 +12,7 @@
 
 use std::time::Instant;
 
+use super::bc::Cloning;
 use super::disc_step::{draw_rows, gather_rows, DiscOpt, DiscStep, PenaltyNoise, PenaltyPass};
 use super::discriminator::{Backward, SplitPass};
 use super::expert_data::{pairs, ExpertData};
@@ -39,6 +40,9 @@ pub struct AdversarialTrainer {
     ex: ExpertData,
     opt: DiscOpt,
     prior: Option<PriorTrainer>,
+    /// The cloning steps after each PPO update and their random stream
+    /// (`TrainConfig::bc_steps`).
+    cloning: Option<(Cloning, Rng)>,
     venv: VecEnv,
     ro: Rollout,
     rng: Rng,
@@ -68,12 +72,16 @@ impl AdversarialTrainer {
         if cfg.obs_norm {
             learner.set_obs_norm(demos)?;
         }
-        if cfg.bc_init_epochs > 0 {
+        let cloning = if cfg.bc_init_epochs > 0 || cfg.bc_steps > 0 {
             // Its own random stream: the training's stays as without it.
             let pseudo = cfg.bc_init_pseudo_labels.then_some(&cfg.classifier);
-            let seed = child_seed(cfg.seed, 3);
-            super::bc::pretrain(&mut learner, demos, cfg.bc_init_epochs, seed, pseudo)?;
-        }
+            let mut c = super::bc::adversarial_cloning(&learner, demos, cfg.bc_lr, pseudo)?;
+            let mut bc_rng = seeded(child_seed(cfg.seed, 3));
+            super::bc::pretrain(&mut learner, &mut c, cfg.bc_init_epochs, &mut bc_rng)?;
+            (cfg.bc_steps > 0).then_some((c, bc_rng))
+        } else {
+            None
+        };
         let method = learner.method.as_ref().expect("an adversarial method");
         let parts = method.parts();
         let ex = ExpertData::new(demos, &parts, &cfg.algo, spec.num_modes)?;
@@ -111,6 +119,7 @@ impl AdversarialTrainer {
             ex,
             opt,
             prior,
+            cloning,
             venv,
             ro,
             rng,
@@ -386,6 +395,14 @@ impl Trainer for AdversarialTrainer {
             ),
             _ => l.ppo.update(&self.ro, &mut self.rng, None),
         };
+        let bc_mse = match &mut self.cloning {
+            Some((c, rng)) => {
+                let err = c.steps(&mut l.ppo.policy, &l.latent, self.cfg.bc_steps, rng);
+                ensure_finite("bc_steps", it, "the regression loss", &[err])?;
+                err
+            }
+            None => f32::NAN,
+        };
         let t3 = Instant::now();
         let n = self.ro.len();
         let mut rec = IterRecord {
@@ -395,7 +412,7 @@ impl Trainer for AdversarialTrainer {
             rollout_eval_reward: self.ro.eval_reward.iter().sum::<f32>() / n as f32,
             disc: phase.stats,
             ppo,
-            bc_mse: f32::NAN,
+            bc_mse,
             ..Default::default()
         };
         rec.set_prior(&l.latent.probs());
@@ -436,6 +453,10 @@ impl Trainer for AdversarialTrainer {
         if let Some(p) = &self.prior {
             p.optimizer_ref().save_into(store, "opt.prior");
         }
+        if let Some((c, rng)) = &self.cloning {
+            c.save_into(store, "opt.bc");
+            store.put_json("state.bc_rng", serde_json::json!(rng.state()));
+        }
         self.learner.ppo.save_optimizers(store);
         if let Some(m) = &self.learner.method {
             m.save_optimizers(store);
@@ -450,6 +471,10 @@ impl Trainer for AdversarialTrainer {
         self.opt.load_from(store)?;
         if let Some(p) = &mut self.prior {
             p.optimizer().load_from(store, "opt.prior")?;
+        }
+        if let Some((c, rng)) = &mut self.cloning {
+            c.load_from(store, "opt.bc")?;
+            *rng = store.get_rng("state.bc_rng")?;
         }
         self.learner.ppo.load_optimizers(store)?;
         if let Some(m) = &mut self.learner.method {

@@ -139,74 +139,123 @@ impl Cloning {
         latent: &crate::rl::LatentSpace,
         rng: &mut Rng,
     ) -> f32 {
+        self.order.shuffle(rng);
+        let order = std::mem::take(&mut self.order);
+        let (mut total, mut n_mb) = (0.0, 0);
+        for chunk in order.chunks(self.batch) {
+            total += self.minibatch(policy, latent, chunk, rng);
+            n_mb += 1;
+        }
+        self.order = order;
+        total / n_mb.max(1) as f32
+    }
+
+    /// `n` minibatches of rows drawn uniformly (with replacement); their mean
+    /// squared error. Why: during an adversarial training (`TrainConfig::bc_steps`)
+    /// a few steps per iteration keep each code near its demonstrations.
+    pub fn steps(
+        &mut self,
+        policy: &mut crate::rl::GaussianPolicy,
+        latent: &crate::rl::LatentSpace,
+        n: usize,
+        rng: &mut Rng,
+    ) -> f32 {
+        let mut idx = Vec::with_capacity(self.batch);
+        let mut total = 0.0;
+        for _ in 0..n {
+            idx.clear();
+            idx.extend((0..self.batch).map(|_| rng.gen_range(0..self.rows.len())));
+            total += self.minibatch(policy, latent, &idx, rng);
+        }
+        total / n.max(1) as f32
+    }
+
+    /// One Adam step on the rows `idx`; their mean squared error.
+    fn minibatch(
+        &mut self,
+        policy: &mut crate::rl::GaussianPolicy,
+        latent: &crate::rl::LatentSpace,
+        idx: &[usize],
+        rng: &mut Rng,
+    ) -> f32 {
         let (d, a, k) = (self.rows.obs_dim, self.rows.act_dim, latent.k);
         let ld = latent.dim();
-        self.order.shuffle(rng);
         let (mut x, mut y) = (Vec::new(), Vec::new());
-        let (mut total, mut n_mb) = (0.0, 0);
-        for chunk in self.order.chunks(self.batch) {
-            x.clear();
-            y.clear();
-            for &i in chunk {
-                x.extend_from_slice(&self.rows.obs[i * d..(i + 1) * d]);
-                let label = self.rows.label[i];
-                let code = if self.use_labels && label >= 0 {
-                    label as usize
-                } else {
-                    rng.gen_range(0..k.max(1))
-                };
-                x.extend((0..ld).map(|j| if j < k && j == code { 1.0 } else { 0.0 }));
-                y.extend_from_slice(&self.target[i * a..(i + 1) * a]);
-            }
-            // [m, obs + latent] -> mean [m, act]
-            let mean = policy
-                .net
-                .forward(&x, chunk.len(), &mut self.cache)
-                .to_vec();
-            let mut dy = vec![0.0; mean.len()];
-            total += mse(&mean, &y, 1.0, &mut dy);
-            n_mb += 1;
-            self.grads.fill(0.0);
-            policy
-                .net
-                .backward(&mut self.cache, &dy, &mut self.grads, None);
-            self.opt.step(&mut policy.net.params, &self.grads);
+        for &i in idx {
+            x.extend_from_slice(&self.rows.obs[i * d..(i + 1) * d]);
+            let label = self.rows.label[i];
+            let code = if self.use_labels && label >= 0 {
+                label as usize
+            } else {
+                rng.gen_range(0..k.max(1))
+            };
+            x.extend((0..ld).map(|j| if j < k && j == code { 1.0 } else { 0.0 }));
+            y.extend_from_slice(&self.target[i * a..(i + 1) * a]);
         }
-        total / n_mb.max(1) as f32
+        // [m, obs + latent] -> mean [m, act]
+        let mean = policy.net.forward(&x, idx.len(), &mut self.cache).to_vec();
+        let mut dy = vec![0.0; mean.len()];
+        let err = mse(&mean, &y, 1.0, &mut dy);
+        self.grads.fill(0.0);
+        policy
+            .net
+            .backward(&mut self.cache, &dy, &mut self.grads, None);
+        self.opt.step(&mut policy.net.params, &self.grads);
+        err
+    }
+
+    /// The Adam state under `prefix` (a resume point).
+    pub fn save_into(&self, store: &mut TensorStore, prefix: &str) {
+        self.opt.save_into(store, prefix);
+    }
+
+    /// The Adam state saved by [`Cloning::save_into`].
+    pub fn load_from(&mut self, store: &TensorStore, prefix: &str) -> Result<()> {
+        self.opt.load_from(store, prefix)
     }
 }
 
-/// Behaviour cloning of `learner`'s policy mean on every expert row outside
-/// the held-back split (labeled rows with their label as the code, the
-/// others with a random one), `epochs` passes, before an adversarial
-/// training (`TrainConfig::bc_init_epochs`). Why: a Humanoid policy from
-/// scratch falls within ~20 steps and PPO needs millions of steps to stand,
-/// while cloning alone stands for 150-200. Returns the last epoch's error.
-/// With `pseudo`, the unlabeled rows' codes are [`pseudo_labels`] instead.
-pub fn pretrain(
-    learner: &mut Learner,
+/// The cloning of an adversarial training's head start and of its steps
+/// during training: every expert row outside the held-back split, labeled
+/// rows with their label as the code, the others with a random one, or
+/// with `pseudo` the [`pseudo_labels`]; Adam at `lr`.
+pub fn adversarial_cloning(
+    learner: &Learner,
     demos: &DemoSet,
-    epochs: usize,
-    seed: u64,
+    lr: f32,
     pseudo: Option<&crate::metrics::ClassifierConfig>,
-) -> Result<f32> {
+) -> Result<Cloning> {
     let idx: Vec<usize> = (0..demos.data.len())
         .filter(|&i| demos.data.split[i] != Split::HeldBack as u8)
         .collect();
     if idx.is_empty() {
-        return Err(demos.error("bc_init_epochs: no expert rows outside the held-back split"));
+        return Err(demos.error(
+            "behaviour cloning (bc_init_epochs, bc_steps): no expert rows outside the held-back split",
+        ));
     }
     let mut rows = demos.data.select(&idx);
     if let Some(c) = pseudo {
         let codes = pseudo_labels(demos, c)?;
         rows.label = idx.iter().map(|&i| codes[i]).collect();
     }
-    let d = BcConfig::default();
-    let mut c = Cloning::new(rows, &learner.ppo.policy, true, d.batch, d.lr);
-    let mut rng = seeded(seed);
+    let batch = BcConfig::default().batch;
+    Ok(Cloning::new(rows, &learner.ppo.policy, true, batch, lr))
+}
+
+/// `epochs` passes of `cloning` over `learner`'s policy mean before an
+/// adversarial training (`TrainConfig::bc_init_epochs`). Why: a Humanoid
+/// policy from scratch falls within ~20 steps and PPO needs millions of
+/// steps to stand, while cloning alone stands for 150-200. Returns the last
+/// epoch's error.
+pub fn pretrain(
+    learner: &mut Learner,
+    cloning: &mut Cloning,
+    epochs: usize,
+    rng: &mut Rng,
+) -> Result<f32> {
     let mut err = f32::NAN;
     for epoch in 0..epochs {
-        err = c.epoch(&mut learner.ppo.policy, &learner.latent, &mut rng);
+        err = cloning.epoch(&mut learner.ppo.policy, &learner.latent, rng);
         ensure_finite("bc_init", epoch, "the regression loss", &[err])?;
     }
     ensure_finite(
@@ -321,7 +370,7 @@ impl Trainer for BcTrainer {
     }
 
     fn save_state(&self, store: &mut TensorStore) -> Result<()> {
-        self.cloning.opt.save_into(store, "opt.bc");
+        self.cloning.save_into(store, "opt.bc");
         store.put_json("state.rng", serde_json::json!(self.rng.state()));
         // The shuffle of each epoch permutes the last one's order.
         store.put_json("state.order", serde_json::json!(self.cloning.order));
@@ -329,7 +378,7 @@ impl Trainer for BcTrainer {
     }
 
     fn load_state(&mut self, store: &TensorStore) -> Result<()> {
-        self.cloning.opt.load_from(store, "opt.bc")?;
+        self.cloning.load_from(store, "opt.bc")?;
         self.rng = store.get_rng("state.rng")?;
         let order: Vec<usize> = store.get_json("state.order")?;
         let mut sorted = order.clone();

@@ -180,11 +180,20 @@ pub struct TrainConfig {
     /// [`super::bc::pretrain`].
     #[serde(default)]
     pub bc_init_epochs: usize,
-    /// With `bc_init_epochs`: the unlabeled rows' codes are pseudo-labels
-    /// from a classifier trained on the labeled rows (see
+    /// With `bc_init_epochs` or `bc_steps`: the unlabeled rows' codes are
+    /// pseudo-labels from a classifier trained on the labeled rows (see
     /// [`super::bc::pseudo_labels`]) instead of random codes.
     #[serde(default)]
     pub bc_init_pseudo_labels: bool,
+    /// Minibatch steps of the same cloning after every PPO update (0: none,
+    /// the paper's). Why: after a head start the adversarial reward alone
+    /// lets every code drift to the majority mode; a few supervised steps
+    /// per iteration hold each code to its (pseudo-)labeled rows.
+    #[serde(default)]
+    pub bc_steps: usize,
+    /// Adam learning rate of the cloning (`bc_init_epochs`, `bc_steps`).
+    #[serde(default = "default_bc_lr")]
+    pub bc_lr: f32,
     /// The method's settings: the fields of its config struct (see its module).
     pub method: Table,
     /// PPO settings.
@@ -193,6 +202,11 @@ pub struct TrainConfig {
     pub eval: EvalConfig,
     /// Behaviour-classifier settings.
     pub classifier: ClassifierConfig,
+}
+
+/// The cloning's rate when a config file predates `bc_lr`: `bc`'s.
+fn default_bc_lr() -> f32 {
+    super::bc::BcConfig::default().lr
 }
 
 impl Default for TrainConfig {
@@ -221,6 +235,8 @@ impl TrainConfig {
             absorbing: Default::default(),
             bc_init_epochs: 0,
             bc_init_pseudo_labels: false,
+            bc_steps: 0,
+            bc_lr: default_bc_lr(),
             method: (super::entry(algo)?.defaults)(),
             ppo: PpoConfig::default(),
             eval: EvalConfig::default(),
@@ -287,6 +303,7 @@ impl TrainConfig {
         at_least("threads", self.threads, 1)?;
         at_least("env_threads", self.env_threads, 1)?;
         self.matmul.check()?;
+        positive("bc_lr", self.bc_lr as f64)?;
         self.ppo.validate()?;
         self.eval.validate()?;
         self.classifier.validate()?;
