@@ -76,6 +76,9 @@ impl AdversarialTrainer {
             // Its own random stream: the training's stays as without it.
             let pseudo = cfg.bc_init_pseudo_labels.then_some(&cfg.classifier);
             let mut c = super::bc::adversarial_cloning(&learner, demos, cfg.bc_lr, pseudo)?;
+            if cfg.bc_balanced {
+                c = c.balanced();
+            }
             let mut bc_rng = seeded(child_seed(cfg.seed, 3));
             super::bc::pretrain(&mut learner, &mut c, cfg.bc_init_epochs, &mut bc_rng)?;
             (cfg.bc_steps > 0).then_some((c, bc_rng))

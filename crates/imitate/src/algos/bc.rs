@@ -99,6 +99,9 @@ pub struct Cloning {
     cache: MlpCache,
     grads: Vec<f32>,
     order: Vec<usize>,
+    /// Row indices per code (labels ≥ 0 one group each, unlabeled rows one
+    /// more) when [`Cloning::steps`] draws codes equally; empty otherwise.
+    groups: Vec<Vec<usize>>,
 }
 
 impl Cloning {
@@ -128,7 +131,20 @@ impl Cloning {
             use_labels,
             batch,
             cache: MlpCache::default(),
+            groups: Vec::new(),
         }
+    }
+
+    /// [`Cloning::steps`] then draws a group (one per label, the unlabeled
+    /// rows one more) uniformly, then a row of it. Why: with imbalanced
+    /// demonstrations a rare mode's code otherwise gets 4% of the steps.
+    pub fn balanced(mut self) -> Self {
+        let mut by_label: std::collections::BTreeMap<i64, Vec<usize>> = Default::default();
+        for (i, &y) in self.rows.label.iter().enumerate() {
+            by_label.entry(y.max(-1)).or_default().push(i);
+        }
+        self.groups = by_label.into_values().collect();
+        self
     }
 
     /// One pass over the rows in a fresh random order; the mean squared error.
@@ -150,7 +166,8 @@ impl Cloning {
         total / n_mb.max(1) as f32
     }
 
-    /// `n` minibatches of rows drawn uniformly (with replacement); their mean
+    /// `n` minibatches of rows drawn uniformly (with replacement; per group
+    /// with [`Cloning::balanced`]); their mean
     /// squared error. Why: during an adversarial training (`TrainConfig::bc_steps`)
     /// a few steps per iteration keep each code near its demonstrations.
     pub fn steps(
@@ -163,11 +180,23 @@ impl Cloning {
         let mut idx = Vec::with_capacity(self.batch);
         let mut total = 0.0;
         for _ in 0..n {
-            idx.clear();
-            idx.extend((0..self.batch).map(|_| rng.gen_range(0..self.rows.len())));
+            self.draw(rng, &mut idx);
             total += self.minibatch(policy, latent, &idx, rng);
         }
         total / n.max(1) as f32
+    }
+
+    /// One minibatch's row indices into `idx` (see [`Cloning::steps`]).
+    fn draw(&self, rng: &mut Rng, idx: &mut Vec<usize>) {
+        idx.clear();
+        for _ in 0..self.batch {
+            idx.push(if self.groups.is_empty() {
+                rng.gen_range(0..self.rows.len())
+            } else {
+                let g = &self.groups[rng.gen_range(0..self.groups.len())];
+                g[rng.gen_range(0..g.len())]
+            });
+        }
     }
 
     /// One Adam step on the rows `idx`; their mean squared error.
@@ -441,4 +470,36 @@ pub fn pseudo_labels(demos: &DemoSet, cfg: &crate::metrics::ClassifierConfig) ->
                 as i64
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Split;
+
+    /// Balanced steps draw a rare code's rows as often as a common one's.
+    #[test]
+    fn balanced_draws_give_every_code_an_equal_share() {
+        let cfg = TrainConfig::default();
+        let learner = Learner::new(&cfg, 2, 2, 2, &mut seeded(0)).unwrap();
+        let mut rows = Transitions::new(2, 2);
+        for i in 0..100 {
+            let y = i64::from(i >= 90);
+            rows.push(&[0.0; 2], &[0.0; 2], &[0.0; 2], 0, false, y, y, Split::Unlabeled);
+        }
+        let share_of_rare = |c: &Cloning| {
+            let (mut rng, mut idx) = (seeded(1), Vec::new());
+            let mut rare = 0;
+            for _ in 0..20 {
+                c.draw(&mut rng, &mut idx);
+                rare += idx.iter().filter(|&&i| i >= 90).count();
+            }
+            rare as f64 / (20 * c.batch) as f64
+        };
+        let plain = Cloning::new(rows, &learner.ppo.policy, true, 256, 1e-3);
+        let p = share_of_rare(&plain);
+        assert!((p - 0.1).abs() < 0.03, "{p}");
+        let b = share_of_rare(&plain.balanced());
+        assert!((b - 0.5).abs() < 0.03, "{b}");
+    }
 }

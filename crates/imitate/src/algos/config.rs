@@ -191,6 +191,10 @@ pub struct TrainConfig {
     /// per iteration hold each code to its (pseudo-)labeled rows.
     #[serde(default)]
     pub bc_steps: usize,
+    /// `bc_steps` draw every code's rows equally often (see
+    /// [`super::bc::Cloning::balanced`]) instead of in the data's proportions.
+    #[serde(default)]
+    pub bc_balanced: bool,
     /// Adam learning rate of the cloning (`bc_init_epochs`, `bc_steps`).
     #[serde(default = "default_bc_lr")]
     pub bc_lr: f32,
@@ -236,6 +240,7 @@ impl TrainConfig {
             bc_init_epochs: 0,
             bc_init_pseudo_labels: false,
             bc_steps: 0,
+            bc_balanced: false,
             bc_lr: default_bc_lr(),
             method: (super::entry(algo)?.defaults)(),
             ppo: PpoConfig::default(),
