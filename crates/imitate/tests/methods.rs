@@ -278,9 +278,15 @@ fn cloning_gives_the_policy_a_head_start() {
         Ok(())
     })
     .unwrap();
-    assert!(!mse.is_empty() && mse.iter().all(|e| e.is_finite()), "{mse:?}");
+    assert!(
+        !mse.is_empty() && mse.iter().all(|e| e.is_finite()),
+        "{mse:?}"
+    );
     let (g_init, g_held) = (gap(&mut after_init), gap(&mut held));
-    assert!(g_held < g_init, "action gap with bc_steps {g_held}, without {g_init}");
+    assert!(
+        g_held < g_init,
+        "action gap with bc_steps {g_held}, without {g_init}"
+    );
     // Pseudo-labels from the labeled rows alone: labeled rows keep their
     // label, and the unlabeled rows' codes are mostly their true modes.
     let t = &d.data;

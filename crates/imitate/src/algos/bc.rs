@@ -485,7 +485,16 @@ mod tests {
         let mut rows = Transitions::new(2, 2);
         for i in 0..100 {
             let y = i64::from(i >= 90);
-            rows.push(&[0.0; 2], &[0.0; 2], &[0.0; 2], 0, false, y, y, Split::Unlabeled);
+            rows.push(
+                &[0.0; 2],
+                &[0.0; 2],
+                &[0.0; 2],
+                0,
+                false,
+                y,
+                y,
+                Split::Unlabeled,
+            );
         }
         let share_of_rare = |c: &Cloning| {
             let (mut rng, mut idx) = (seeded(1), Vec::new());
