@@ -188,15 +188,14 @@ impl Cloning {
 
     /// One minibatch's row indices into `idx` (see [`Cloning::steps`]).
     fn draw(&self, rng: &mut Rng, idx: &mut Vec<usize>) {
-        idx.clear();
-        for _ in 0..self.batch {
-            idx.push(if self.groups.is_empty() {
-                rng.gen_range(0..self.rows.len())
-            } else {
-                let g = &self.groups[rng.gen_range(0..self.groups.len())];
-                g[rng.gen_range(0..g.len())]
-            });
+        if self.groups.is_empty() {
+            return super::disc_step::draw_rows(self.rows.len(), self.batch, rng, idx);
         }
+        idx.clear();
+        idx.extend((0..self.batch).map(|_| {
+            let g = &self.groups[rng.gen_range(0..self.groups.len())];
+            g[rng.gen_range(0..g.len())]
+        }));
     }
 
     /// One Adam step on the rows `idx`; their mean squared error.
