@@ -455,18 +455,21 @@ pub fn pseudo_labels(demos: &DemoSet, cfg: &crate::metrics::ClassifierConfig) ->
         .max()
         .unwrap_or(0)
         .max(demos.num_modes);
-    let mut votes: std::collections::HashMap<i64, Vec<usize>> = Default::default();
+    let mut votes: std::collections::HashMap<i64, Vec<f32>> = Default::default();
     for (i, &p) in pred.iter().enumerate() {
-        votes.entry(d.episode[i]).or_insert_with(|| vec![0; k])[p] += 1;
+        votes.entry(d.episode[i]).or_insert_with(|| vec![0.0; k])[p] += 1.0;
     }
+    // The winner once per episode: [episode id] -> code.
+    let winner: std::collections::HashMap<i64, i64> = votes
+        .into_iter()
+        .map(|(ep, v)| (ep, crate::metrics::classifier::argmax(&v) as i64))
+        .collect();
     Ok((0..d.len())
         .map(|i| {
             if d.label[i] >= 0 && d.split[i] == Split::Labeled as u8 {
                 return d.label[i];
             }
-            let v = &votes[&d.episode[i]];
-            crate::metrics::classifier::argmax(&v.iter().map(|&c| c as f32).collect::<Vec<_>>())
-                as i64
+            winner[&d.episode[i]]
         })
         .collect())
 }
