@@ -57,6 +57,11 @@ fn out_of_range_settings_are_refused_before_the_run_directory_exists() {
         ("total_env_steps=0", "total_env_steps"),
         ("eval.repeats=0", "eval.repeats"),
         ("algo=foo", "unknown method `foo`"),
+        // A value of the wrong type names its key, not the whole config.
+        ("ppo.epochs=-1", "`ppo.epochs`"),
+        ("obs_norm=3", "`obs_norm`"),
+        ("method.disc.batch=-1", "`method.disc.batch`"),
+        ("eval.protocol=foo", "`eval.protocol`"),
     ];
     for (i, (set, want)) in cases.iter().enumerate() {
         let out = format!("r{i}");

@@ -220,6 +220,22 @@ impl Default for TrainConfig {
     }
 }
 
+/// Whether `t` reads as a config of method `algo`; a value of the wrong
+/// type is reported under `key` (the `--set` that brought it in).
+fn check_types(t: &Table, algo: &str, key: &str) -> Result<()> {
+    from_table::<TrainConfig>(t.clone(), key)?;
+    if let Some(Value::Table(m)) = t.get("method") {
+        // Range errors name their own field and surface in `validate`; only
+        // the method table's type errors would otherwise say just `method`.
+        if let Err(Error::Config { field, reason }) = (super::entry(algo)?.build)(m) {
+            if field == "method" && key != "config" {
+                return Err(Error::config(key, reason));
+            }
+        }
+    }
+    Ok(())
+}
+
 impl TrainConfig {
     /// The default config of a method by name.
     pub fn for_method(algo: &str) -> Result<Self> {
@@ -271,8 +287,17 @@ impl TrainConfig {
             }
         }
         merge(&mut t, &over, "")?;
-        for (k, v) in sets.iter().filter(|(k, _)| k != "algo") {
+        let sets: Vec<_> = sets.iter().filter(|(k, _)| k != "algo").collect();
+        if !sets.is_empty() {
+            // Checked before the flags so that a bad value of the file is not
+            // reported under the name of the first flag.
+            check_types(&t, &algo, "config")?;
+        }
+        for (k, v) in sets {
             set(&mut t, k, v.clone())?;
+            // A value of the wrong type (`ppo.epochs=-1`) is refused naming
+            // its key, not the whole config.
+            check_types(&t, &algo, k)?;
         }
         let cfg: TrainConfig = from_table(t, "config")?;
         cfg.validate()?;
