@@ -47,6 +47,13 @@ pub struct EssInfoGailConfig {
     pub learnable_prior: bool,
     /// Gumbel-softmax temperature τ.
     pub gumbel_tau: f32,
+    /// Straight-through codes: the policy gets the one-hot argmax of each
+    /// Gumbel-softmax sample (the kind of code it is evaluated with) and `p(c)`
+    /// learns through the soft sample. Off: the soft sample itself (the
+    /// authors' code). Why: where only the code names the goal (Pusher), a
+    /// policy trained on soft codes blends goals.
+    #[serde(default)]
+    pub gumbel_hard: bool,
     /// Adam learning rate of the skill-distribution logits θ.
     pub prior_lr: f32,
     /// Train `p(c)` through the policy input in the first PPO epoch only (the authors' choice).
@@ -100,6 +107,7 @@ impl Default for EssInfoGailConfig {
             task_reward_coef: 0.005,
             learnable_prior: true,
             gumbel_tau: 0.1,
+            gumbel_hard: false,
             prior_lr: 1e-2,
             prior_first_epoch_only: true,
             prior_from_rim: true,
@@ -196,6 +204,7 @@ impl Method for EssInfoGail {
                 SkillPrior::Uniform
             },
             gumbel_tau: c.gumbel_tau,
+            gumbel_hard: c.gumbel_hard,
             eps_dim: c.eps_dim,
             qc_head: true,
             labels: if c.qc_labeled_coef > 0.0 {

@@ -41,6 +41,7 @@ impl Learner {
                     parts.gumbel_tau,
                 );
                 latent.uniform_mix = parts.uniform_mix;
+                latent.straight_through = parts.gumbel_hard;
                 let mut ppo_cfg = cfg.ppo.clone();
                 ppo_cfg.entropy_coef += parts.entropy_bonus;
                 let ppo = Ppo::new(ppo_cfg, obs_dim + latent.dim(), act_dim, rng)?;

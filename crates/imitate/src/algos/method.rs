@@ -52,6 +52,10 @@ pub struct Parts {
     pub skill_prior: SkillPrior,
     /// Gumbel-softmax temperature τ (read with [`SkillPrior::Gumbel`] only).
     pub gumbel_tau: f32,
+    /// The policy sees the one-hot argmax of each Gumbel-softmax sample, and
+    /// `p(c)` learns through the soft sample (straight-through; see
+    /// [`crate::rl::LatentSpace::straight_through`]).
+    pub gumbel_hard: bool,
     /// Width of the shifting variable ε and of the `Q^ε` head (0: none).
     pub eps_dim: usize,
     /// A `Q^c` head (K skill logits) on the discriminator body.
@@ -80,6 +84,7 @@ impl Parts {
     pub const GAIL: Parts = Parts {
         skill_prior: SkillPrior::Uniform,
         gumbel_tau: 0.1,
+        gumbel_hard: false,
         eps_dim: 0,
         qc_head: false,
         conditional: false,

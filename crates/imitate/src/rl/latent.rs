@@ -54,6 +54,12 @@ pub struct LatentSpace {
     /// the discriminator (see [`LatentSpace::off_prior_weights`]) and keeps
     /// them out of `p(c)`'s gradient.
     pub uniform_mix: f32,
+    /// With [`SkillPrior::Gumbel`], the policy's input holds the one-hot
+    /// argmax of each episode's Gumbel-softmax sample while the rollout's
+    /// latent rows keep the soft sample, through which `p(c)` learns
+    /// (straight-through: the policy's gradient at the one-hot code is passed
+    /// to θ as if it were the soft sample's).
+    pub straight_through: bool,
 }
 
 impl LatentSpace {
@@ -69,6 +75,7 @@ impl LatentSpace {
             fixed_code: None,
             fixed_eps: None,
             uniform_mix: 0.0,
+            straight_through: false,
         }
     }
 
@@ -154,6 +161,15 @@ impl LatentSource for LatentSpace {
             None => eps.iter_mut().for_each(|e| *e = uniform(rng, -1.0, 1.0)),
         }
         off_prior
+    }
+
+    fn policy_code(&self, latent: &[f32], out: &mut [f32]) {
+        out.copy_from_slice(latent);
+        if self.straight_through && self.prior == SkillPrior::Gumbel && self.k > 0 {
+            let j = self.code_of(latent);
+            out[..self.k].fill(0.0);
+            out[j] = 1.0;
+        }
     }
 }
 

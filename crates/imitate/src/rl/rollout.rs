@@ -17,6 +17,12 @@ pub trait LatentSource {
     /// true when the code was drawn from another distribution than the one
     /// being learned (see [`crate::rl::LatentSpace::uniform_mix`]).
     fn sample(&mut self, env: usize, rng: &mut Rng, out: &mut [f32]) -> bool;
+    /// What the policy (and value) input holds of a latent row `latent:
+    /// [dim]`, into `out: [dim]`: the row itself unless the source says
+    /// otherwise (straight-through codes).
+    fn policy_code(&self, latent: &[f32], out: &mut [f32]) {
+        out.copy_from_slice(latent);
+    }
 }
 
 /// No latent code: a policy of the observation alone (experts, task PPO).
@@ -223,10 +229,10 @@ impl Rollout {
         self.started = false;
     }
 
-    fn write_input(dst: &mut [f32], obs: &[f32], latent: &[f32]) {
+    fn write_input(dst: &mut [f32], obs: &[f32], latent: &[f32], src: &dyn LatentSource) {
         let d = obs.len();
         dst[..d].copy_from_slice(obs);
-        dst[d..].copy_from_slice(latent);
+        src.policy_code(latent, &mut dst[d..]);
     }
 
     /// Fills the buffer with `T` steps of every env. Episodes carry over
@@ -259,7 +265,7 @@ impl Rollout {
             for i in 0..n {
                 let o = &venv.obs()[i * d..(i + 1) * d];
                 let z = &self.cur_latent[i * ld..(i + 1) * ld];
-                Self::write_input(&mut self.scratch_in[i * inp..(i + 1) * inp], o, z);
+                Self::write_input(&mut self.scratch_in[i * inp..(i + 1) * inp], o, z, latent);
                 self.modes[base + i] = venv.env(i).mode();
             }
             self.obs[base * d..(base + n) * d].copy_from_slice(venv.obs());
@@ -311,6 +317,7 @@ impl Rollout {
                     &mut self.next_inputs[row * inp..(row + 1) * inp],
                     &fin[i * d..(i + 1) * d],
                     z,
+                    latent,
                 );
                 if self.episode_end[row] {
                     self.cur_off_prior[i] =
@@ -344,5 +351,61 @@ impl Rollout {
             &mut self.advantages,
             &mut self.returns,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{Env, Trajectory2d, Trajectory2dConfig};
+    use crate::rl::{LatentSpace, PolicyConfig, SkillPrior};
+    use crate::rng::seeded;
+
+    /// Straight-through codes: the policy's and the value's inputs hold the
+    /// one-hot argmax of each episode's Gumbel-softmax sample, the latent
+    /// rows the soft sample itself (what `p(c)`'s gradient needs); without
+    /// the option both hold the soft sample.
+    #[test]
+    fn straight_through_codes_are_one_hot_in_the_inputs_only() {
+        let (n, t, k) = (4, 30, 4);
+        for hard in [false, true] {
+            let envs = (0..n)
+                .map(|_| {
+                    Box::new(Trajectory2d::new(Trajectory2dConfig::default()).unwrap())
+                        as Box<dyn Env>
+                })
+                .collect();
+            let mut venv = VecEnv::new(envs, 3);
+            let spec = venv.spec().clone();
+            // τ = 1: soft samples far from one-hot.
+            let mut latent = LatentSpace::new(SkillPrior::Gumbel, k, 1, 1.0);
+            latent.straight_through = hard;
+            let mut rng = seeded(2);
+            let inp = spec.obs_dim + k + 1;
+            let mut policy =
+                GaussianPolicy::new(inp, spec.act_dim, &PolicyConfig::default(), &mut rng).unwrap();
+            let mut ro = Rollout::new(n, t, spec.obs_dim, spec.act_dim, k + 1);
+            ro.collect(&mut venv, &mut policy, &mut latent, false, &mut rng)
+                .unwrap();
+            let mut soft_rows = 0;
+            for r in 0..n * t {
+                let z = &ro.latent[r * (k + 1)..(r + 1) * (k + 1)];
+                for x in [&ro.inputs, &ro.next_inputs] {
+                    let seen = &x[r * inp + spec.obs_dim..(r + 1) * inp];
+                    assert_eq!(seen[k], z[k], "ε is passed as it is");
+                    if hard {
+                        let j = latent.code_of(z);
+                        assert!((0..k).all(|m| seen[m] == if m == j { 1.0 } else { 0.0 }));
+                    } else {
+                        assert_eq!(seen, z);
+                    }
+                }
+                soft_rows += z[..k].iter().all(|&c| c < 0.99) as usize;
+            }
+            assert!(
+                soft_rows > n * t / 2,
+                "the latent rows keep the soft samples"
+            );
+        }
     }
 }
