@@ -701,10 +701,11 @@ fn bf16_products_learn_what_f32_products_learn() {
     let mut clf = classifier(&d);
     let run = |matmul: Precision, seed: u64, clf: &mut BehaviourClassifier| {
         let mut c = tiny("ess-infogail", seed);
-        c.matmul = matmul;
         // A step well below a bf16 step at 1.0 (0.008), where rounded
-        // operands would bias the finite difference.
+        // operands would bias the finite difference. (Set before `matmul`:
+        // `set` validates the whole config, which refuses bf16 without AMX.)
         c.set("method.disc.gp_sigma", 1e-3).unwrap();
+        c.matmul = matmul;
         let mut losses = Vec::new();
         let r = train(&c, &make_env, &d, Some(clf), None, &mut |p| {
             losses.push((p.record.disc.gan_loss, p.record.disc.grad_penalty));

@@ -698,6 +698,9 @@ pub fn train_sac(
     on_progress: &mut dyn FnMut(&SacProgress),
     resume: Option<SacResume>,
 ) -> Result<Sac> {
+    // Refused under its own key: `scoped_precision` would say `matmul`,
+    // the training's key, not SAC's.
+    cfg.matmul.check_key("sac.matmul")?;
     let _precision = crate::nn::linalg::scoped_precision(cfg.matmul)?;
     let spec = env.spec().clone();
     let (d, a) = (spec.obs_dim, spec.act_dim);
