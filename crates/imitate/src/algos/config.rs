@@ -227,9 +227,14 @@ fn check_types(t: &Table, algo: &str, key: &str) -> Result<()> {
     if let Some(Value::Table(m)) = t.get("method") {
         // Range errors name their own field and surface in `validate`; only
         // the method table's type errors would otherwise say just `method`.
+        // A type error already in the file is reported before any flag (as
+        // `method`), so that it is not blamed on the first `method.*` flag.
         if let Err(Error::Config { field, reason }) = (super::entry(algo)?.build)(m) {
-            if field == "method" && key != "config" {
-                return Err(Error::config(key, reason));
+            if field == "method" {
+                return Err(Error::config(
+                    if key == "config" { "method" } else { key },
+                    reason,
+                ));
             }
         }
     }
