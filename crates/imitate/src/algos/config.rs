@@ -151,8 +151,9 @@ pub struct TrainConfig {
     pub threads: usize,
     /// The number format of the networks' matrix products: `f32` (the same
     /// bits on every machine), or `bf16` (operands rounded to bfloat16, sums
-    /// in f32, on Intel AMX tiles; about 1.5× faster there, refused
-    /// elsewhere; see [`crate::nn::linalg::Precision`]).
+    /// in f32, on Intel AMX tiles or AVX512-BF16 dot products; about 1.5×
+    /// faster on AMX, refused where the CPU has neither; see
+    /// [`crate::nn::linalg::Precision`]).
     /// (Configs written before it existed read as `f32`.)
     #[serde(default)]
     pub matmul: crate::nn::linalg::Precision,

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use super::activation::Activation;
 
 #[cfg(target_arch = "x86_64")]
-mod amx;
+mod bf16;
 
 /// The number format of the products' operands.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -35,10 +35,11 @@ pub enum Precision {
     #[default]
     F32,
     /// Operands rounded to bfloat16, sums in f32, on Intel AMX tiles (Xeon
-    /// Sapphire Rapids and later), for products whose three sides are all at
+    /// Sapphire Rapids and later) or AVX512-BF16 dot products (AMD Zen 4 and
+    /// later, Intel Cooper Lake), for products whose three sides are all at
     /// least 32 (thinner ones stay f32). About 1.5× faster per iteration on
-    /// the 2D job there; results differ from `f32` in the third significant
-    /// digit.
+    /// the 2D job on AMX; results differ from `f32` in the third significant
+    /// digit, and between the two kinds of CPU.
     Bf16,
 }
 
@@ -56,8 +57,9 @@ impl Precision {
         }
         Err(crate::Error::config(
             key,
-            "\"bf16\" needs AMX-BF16 tiles (Intel Xeon Sapphire Rapids or later, on Linux), \
-             which this machine lacks; use \"f32\"",
+            "\"bf16\" needs AMX-BF16 tiles (Intel Xeon Sapphire Rapids or later, on Linux) \
+             or AVX512-BF16 (AMD Zen 4 or later, Intel Cooper Lake), which this machine \
+             lacks; use \"f32\"",
         ))
     }
 
@@ -66,7 +68,7 @@ impl Precision {
         match self {
             Precision::F32 => true,
             #[cfg(target_arch = "x86_64")]
-            Precision::Bf16 => amx::available(),
+            Precision::Bf16 => bf16::engine().is_some(),
             #[cfg(not(target_arch = "x86_64"))]
             Precision::Bf16 => false,
         }
@@ -360,8 +362,8 @@ impl Op {
         }
         #[cfg(target_arch = "x86_64")]
         if PRECISION.get() == Precision::Bf16 && self.m.min(self.n).min(self.k) >= 32 {
-            // Set only where `amx::available()` (see `set_precision`).
-            return amx::run(self, c, start, then);
+            // Set only where `bf16::engine()` is some (see `set_precision`).
+            return bf16::run(self, c, start, then);
         }
         #[cfg(target_arch = "x86_64")]
         match path {
@@ -1179,7 +1181,7 @@ mod tests {
     /// Runs `f` at `Precision::Bf16`, or says why not and skips.
     fn with_bf16(f: impl FnOnce()) -> bool {
         if !Precision::Bf16.available() {
-            eprintln!("no AMX-BF16 here: the bf16 kernels are not exercised");
+            eprintln!("no AMX-BF16 or AVX512-BF16 here: the bf16 kernels are not exercised");
             return false;
         }
         let old = set_precision(Precision::Bf16).unwrap();
@@ -1188,12 +1190,26 @@ mod tests {
         true
     }
 
-    /// The AMX kernels compute the exact product of the bf16-rounded
-    /// operands (up to f32 sums), in all three layouts and with every start
-    /// and epilogue, across the edges of their 32×32 blocks and 32-step
-    /// reductions; thinner products keep the f32 kernels' bits.
+    /// Both bf16 engines (AMX tiles, AVX512-BF16 dot products) compute the
+    /// exact product of the bf16-rounded operands (up to f32 sums), in all
+    /// three layouts and with every start and epilogue, across the edges of
+    /// their 32×32 blocks and 32-step reductions; thinner products keep the
+    /// f32 kernels' bits. (On a CPU with AMX the dot engine is forced for
+    /// the second round; elsewhere both rounds run the one engine there is.)
     #[test]
     fn bf16_products_are_the_rounded_operands_products() {
+        for force_dot in [false, true] {
+            #[cfg(target_arch = "x86_64")]
+            bf16::FORCE_DOT.set(force_dot);
+            #[cfg(not(target_arch = "x86_64"))]
+            let _ = force_dot;
+            bf16_rounded_products();
+        }
+        #[cfg(target_arch = "x86_64")]
+        bf16::FORCE_DOT.set(false);
+    }
+
+    fn bf16_rounded_products() {
         with_bf16(|| {
             for &(m, k, n) in &[
                 (32, 32, 32),

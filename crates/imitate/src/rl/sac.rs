@@ -80,8 +80,8 @@ pub struct SacConfig {
     /// targets, their steps, their passes for the actor) run side by side.
     /// Results do not depend on it.
     pub threads: usize,
-    /// The products' number format: `f32`, or `bf16` on AMX tiles where the
-    /// CPU has them (see [`crate::nn::linalg::Precision`]). Why offer it: an
+    /// The products' number format: `f32`, or `bf16` on AMX tiles or
+    /// AVX512-BF16 where the CPU has them (see [`crate::nn::linalg::Precision`]). Why offer it: an
     /// expert is judged by what it does, not by its bits, and on Humanoid
     /// nearly all of a SAC step is 256-wide products.
     pub matmul: crate::nn::linalg::Precision,

@@ -1,26 +1,69 @@
-//! Products in bfloat16 on Intel AMX tiles with f32 sums: the opt-in
-//! [`super::Precision::Bf16`].
+//! Products in bfloat16 with f32 sums: the opt-in [`super::Precision::Bf16`],
+//! on Intel AMX tiles ([`amx`]) or on AVX512-BF16 dot products ([`dot`]).
 //!
 //! Why: one AMX instruction multiplies a 16×32 by a 32×16 bf16 tile into a
 //! 16×16 f32 tile; a loop of them ran at 2.35 TFLOP/s on one core of a
 //! Sapphire Rapids Xeon, against 213 GFLOP/s for 512-bit f32 FMAs on the same
-//! core. The price is the operands' rounding to bf16 (8 significant bits, as
-//! in mixed-precision training on GPUs); the sums stay f32. Results then
-//! differ from the f32 kernels in the third significant digit, and from a
-//! machine without AMX, so the mode is opt-in.
+//! core. CPUs with AVX512-BF16 but no AMX (AMD Zen 4 and later, Intel Cooper
+//! Lake) have `vdpbf16ps`, which does twice the multiply-adds of an f32 FMA
+//! per instruction. The price is the operands' rounding to bf16 (8
+//! significant bits, as in mixed-precision training on GPUs); the sums stay
+//! f32. Results then differ from the f32 kernels in the third significant
+//! digit, and between the two engines (their sums run in other orders), so
+//! the mode is opt-in.
 //!
 //! Each product packs its operands first: `A` into bf16 rows `[mp, kp]`, `B`
-//! into the pair-interleaved rows the instruction reads, `[kp/2, np, 2]`
+//! into the pair-interleaved rows both instructions read, `[kp/2, np, 2]`
 //! (`B[2q][j]` and `B[2q+1][j]` side by side), zeros in all padding (`mp`,
 //! `kp` multiples of 32, `np` of 16). A transposed `A` (weight gradients) is
-//! transposed on the way, 16×16 blocks of bf16 pairs in registers.
+//! transposed on the way, 16×16 blocks of bf16 pairs in registers. The
+//! engines then compute `C` in blocks of 32 × 32 (or 32 × 16 at the right
+//! edge) into a scratch block, which one shared epilogue adds to the start
+//! and passes through the activation.
 
-use std::arch::asm;
 use std::arch::x86_64::*;
 use std::cell::Cell;
 use std::sync::OnceLock;
 
 use super::{Op, Start, Then};
+
+mod amx;
+mod dot;
+
+/// Which instructions run the bf16 products.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Engine {
+    /// AMX tiles (`tdpbf16ps`).
+    Amx,
+    /// 512-bit dot products of bf16 pairs (`vdpbf16ps`).
+    Dot,
+}
+
+/// The engine this CPU runs (AMX where it has it), or `None`.
+pub(super) fn engine() -> Option<Engine> {
+    static ENGINE: OnceLock<Option<Engine>> = OnceLock::new();
+    let best = *ENGINE.get_or_init(|| {
+        if amx::available() {
+            Some(Engine::Amx)
+        } else if dot::available() {
+            Some(Engine::Dot)
+        } else {
+            None
+        }
+    });
+    #[cfg(test)]
+    if FORCE_DOT.get() && best.is_some() {
+        return Some(Engine::Dot);
+    }
+    best
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Tests set this to run the dot-product engine on an AMX machine (which
+    /// has AVX512-BF16 too).
+    pub(super) static FORCE_DOT: Cell<bool> = const { Cell::new(false) };
+}
 
 /// Rows of `C` per block (two tiles).
 const BM: usize = 32;
@@ -28,50 +71,6 @@ const BM: usize = 32;
 const TK: usize = 32;
 /// f32 columns per tile.
 const TN: usize = 16;
-
-/// Whether this CPU and OS run the AMX kernels: AMX-TILE, AMX-BF16 and
-/// AVX512-BF16 (for the packing), and Linux granted the tile state.
-pub fn available() -> bool {
-    static OK: OnceLock<bool> = OnceLock::new();
-    *OK.get_or_init(|| {
-        let simd = is_x86_feature_detected!("avx512f")
-            && is_x86_feature_detected!("avx512bw")
-            && is_x86_feature_detected!("avx512bf16");
-        // cpuid leaf 7, EDX: bit 22 AMX-BF16, bit 24 AMX-TILE.
-        let leaf7 = __cpuid_count(7, 0);
-        let amx = (leaf7.edx >> 22) & 1 == 1 && (leaf7.edx >> 24) & 1 == 1;
-        simd && amx && request_tile_state()
-    })
-}
-
-/// Asks Linux for the tile data state (`arch_prctl(ARCH_REQ_XCOMP_PERM,
-/// XFEATURE_XTILEDATA)`), granted to the whole process; without it the first
-/// tile instruction faults.
-#[cfg(target_os = "linux")]
-fn request_tile_state() -> bool {
-    const SYS_ARCH_PRCTL: i64 = 158;
-    const ARCH_REQ_XCOMP_PERM: i64 = 0x1023;
-    const XFEATURE_XTILEDATA: i64 = 18;
-    let ret: i64;
-    // SAFETY: a plain system call; it reads no memory of ours.
-    unsafe {
-        asm!(
-            "syscall",
-            inlateout("rax") SYS_ARCH_PRCTL => ret,
-            in("rdi") ARCH_REQ_XCOMP_PERM,
-            in("rsi") XFEATURE_XTILEDATA,
-            lateout("rcx") _,
-            lateout("r11") _,
-            options(nostack),
-        );
-    }
-    ret == 0
-}
-
-#[cfg(not(target_os = "linux"))]
-fn request_tile_state() -> bool {
-    false
-}
 
 /// 64 bytes on a cache line of their own.
 #[derive(Clone, Copy)]
@@ -106,33 +105,20 @@ thread_local! {
 /// `C = start + A·B`, then `then`, with `A` and `B` rounded to bf16.
 ///
 /// # Safety
-/// As [`Op::run`], and [`available`] returned true.
+/// As [`Op::run`], and [`engine`] returned `Some`.
 pub(super) unsafe fn run(op: &Op, c: *mut f32, start: Start, then: Then) {
+    let Some(engine) = engine() else {
+        unreachable!("bf16 products without an engine (set_precision checks)")
+    };
     // Taken out of the thread-local and put back, so that the kernel is not
     // called inside a closure (which would not inherit its target features).
     let mut s = SCRATCH.take();
-    product(op, c, start, then, &mut s);
+    product(op, c, start, then, &mut s, engine);
     SCRATCH.set(s);
 }
 
-/// The tile configuration: palette 1, all eight tiles 16 rows × 64 bytes.
-#[repr(C, align(64))]
-struct TileConfig([u8; 64]);
-
-impl TileConfig {
-    fn full() -> Self {
-        let mut c = [0u8; 64];
-        c[0] = 1;
-        for t in 0..8 {
-            c[16 + 2 * t] = 64;
-            c[48 + t] = 16;
-        }
-        TileConfig(c)
-    }
-}
-
 #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
-unsafe fn product(op: &Op, c: *mut f32, start: Start, then: Then, s: &mut Scratch) {
+unsafe fn product(op: &Op, c: *mut f32, start: Start, then: Then, s: &mut Scratch, e: Engine) {
     let (m, n, k) = (op.m, op.n, op.k);
     let (mp, kp, np) = (
         m.next_multiple_of(BM),
@@ -141,105 +127,46 @@ unsafe fn product(op: &Op, c: *mut f32, start: Start, then: Then, s: &mut Scratc
     );
     let pa = s.a.room(mp * kp);
     let pb = s.b.room(kp * np);
-    let pc = s.c.room(2 * BM * 2 * TN) as *mut f32;
-    if op.a_step == 1 {
+    // One block of `C` and, for the dot engine's transposed products, its transpose.
+    let pc = s.c.room(2 * 2 * BM * 2 * TN) as *mut f32;
+    // The dot engine takes a transposed `A` (`Xᵀ` of a weight gradient) as
+    // `X`'s pairs, in `B`'s layout, with no transposing pack: it sums
+    // `Cᵀ`'s columns in registers and transposes each block at the end.
+    let by_pairs = e == Engine::Dot && op.a_step != 1;
+    if by_pairs {
+        pack_pairs_of(op.a, op.a_step, k, m, kp, mp, pa);
+    } else if op.a_step == 1 {
         pack_rows(op, mp, kp, pa);
     } else {
         pack_transposed(op, mp, kp, pa);
     }
     pack_pairs(op, kp, np, pb);
-    let cfg = TileConfig::full();
-    asm!("ldtilecfg [{}]", in(reg) cfg.0.as_ptr(), options(nostack, readonly));
-    let steps = kp / TK;
+    if e == Engine::Amx {
+        amx::configure();
+    }
     for i0 in (0..mp).step_by(BM) {
-        let a = pa.add(i0 * kp);
         let mut j0 = 0;
         while j0 < np {
             let b = pb.add(2 * j0);
-            let w = if j0 + 2 * TN <= np {
-                block2(a, kp, b, np, steps, pc);
-                2 * TN
+            let w = if j0 + 2 * TN <= np { 2 * TN } else { TN };
+            if by_pairs {
+                dot::block_t(pa.add(2 * i0), mp, b, np, kp, w, pc);
             } else {
-                block1(a, kp, b, np, steps, pc);
-                TN
-            };
+                let a = pa.add(i0 * kp);
+                match (e, w == 2 * TN) {
+                    (Engine::Amx, true) => amx::block2(a, kp, b, np, pc),
+                    (Engine::Amx, false) => amx::block1(a, kp, b, np, pc),
+                    (Engine::Dot, true) => dot::block2(a, kp, b, np, pc),
+                    (Engine::Dot, false) => dot::block1(a, kp, b, np, pc),
+                }
+            }
             epilogue(c, m, n, i0, j0, w.min(n - j0), pc, start, then);
             j0 += w;
         }
     }
-    asm!("tilerelease", options(nostack, nomem));
-}
-
-/// The reduction loop over `steps` tile steps: the accumulators zeroed, per
-/// step the two `A` tiles (rows `0..16`, `16..32`) loaded into tmm4/tmm5 and
-/// the step's own loads and products, then the accumulators stored into
-/// `c: [32, 32]` (128 bytes a row).
-macro_rules! tile_loop {
-    ($a:expr, $kp:expr, $b:expr, $np:expr, $steps:expr, $c:expr,
-     zero: [$($zero:literal),*], step: [$($step:literal),*], store: [$($store:literal),*]) => {
-        asm!(
-            $($zero,)*
-            "2:",
-            "tileloadd tmm4, [{a0} + {sa}*1]",
-            "tileloadd tmm5, [{a1} + {sa}*1]",
-            $($step,)*
-            "add {a0}, 64",
-            "add {a1}, 64",
-            "add {b}, {bstep}",
-            "dec {n}",
-            "jnz 2b",
-            $($store,)*
-            a0 = inout(reg) $a => _,
-            a1 = inout(reg) $a.add(16 * $kp) => _,
-            b = inout(reg) $b => _,
-            n = inout(reg) $steps => _,
-            sa = in(reg) 2 * $kp,
-            sb = in(reg) 4 * $np,
-            bstep = in(reg) 16 * 4 * $np,
-            c = in(reg) $c,
-            sc = in(reg) 4 * 2 * TN,
-            options(nostack),
-        )
-    };
-}
-
-/// `C` rows `i0..i0+32`, columns `j0..j0+32` into `c: [32, 32]`.
-///
-/// `a` points at row `i0` of packed `A` (`kp` bf16 per row), `b` at column
-/// `j0` of packed `B` (`np` pairs per row).
-#[inline(always)]
-unsafe fn block2(a: *const u16, kp: usize, b: *const u16, np: usize, steps: usize, c: *mut f32) {
-    tile_loop!(a, kp, b, np, steps, c,
-        zero: ["tilezero tmm0", "tilezero tmm1", "tilezero tmm2", "tilezero tmm3"],
-        step: [
-            "tileloadd tmm6, [{b} + {sb}*1]",
-            "tileloadd tmm7, [{b} + {sb}*1 + 64]",
-            "tdpbf16ps tmm0, tmm4, tmm6",
-            "tdpbf16ps tmm1, tmm4, tmm7",
-            "tdpbf16ps tmm2, tmm5, tmm6",
-            "tdpbf16ps tmm3, tmm5, tmm7"
-        ],
-        store: [
-            "tilestored [{c} + {sc}*1], tmm0",
-            "tilestored [{c} + {sc}*1 + 64], tmm1",
-            "tilestored [{c} + {sc}*1 + 2048], tmm2",
-            "tilestored [{c} + {sc}*1 + 2112], tmm3"
-        ]
-    );
-}
-
-/// As [`block2`] for one column tile (`c`'s columns 16..32 untouched).
-#[inline(always)]
-unsafe fn block1(a: *const u16, kp: usize, b: *const u16, np: usize, steps: usize, c: *mut f32) {
-    tile_loop!(a, kp, b, np, steps, c,
-        zero: ["tilezero tmm0", "tilezero tmm2"],
-        step: [
-            "tileloadd tmm6, [{b} + {sb}*1]",
-            "tdpbf16ps tmm0, tmm4, tmm6",
-            "tdpbf16ps tmm2, tmm5, tmm6"
-        ],
-        store: ["tilestored [{c} + {sc}*1], tmm0", "tilestored [{c} + {sc}*1 + 2048], tmm2"]
-    );
+    if e == Engine::Amx {
+        amx::release();
+    }
 }
 
 /// Writes the block `blk: [32, 32]` of `C` at rows `i0..`, columns
@@ -370,11 +297,26 @@ unsafe fn pack_transposed(op: &Op, mp: usize, kp: usize, out: *mut u16) {
 /// Packs `B` (`B[p][j]` at `b + p·ldb + j`) into pair rows `out: [kp/2, np, 2]`.
 #[inline(always)]
 unsafe fn pack_pairs(op: &Op, kp: usize, np: usize, out: *mut u16) {
-    let (k, n) = (op.k, op.n);
+    pack_pairs_of(op.b, op.ldb, op.k, op.n, kp, np, out);
+}
+
+/// Packs `X: [k, n]` (`X[p][j]` at `x + p·ld + j`) into pair rows
+/// `out: [kp/2, np, 2]`: pair `(X[2q][j], X[2q+1][j])` at `out + 2(q·np + j)`,
+/// zeros past `k` and `n`.
+#[inline(always)]
+unsafe fn pack_pairs_of(
+    x: *const f32,
+    ld: usize,
+    k: usize,
+    n: usize,
+    kp: usize,
+    np: usize,
+    out: *mut u16,
+) {
     for q in 0..kp / 2 {
         let (p, dst) = (2 * q, out.add(q * 2 * np));
         for j in (0..np).step_by(TN) {
-            let v = zip_rows(op.b.wrapping_add(j), op.ldb, p, k, n.saturating_sub(j));
+            let v = zip_rows(x.wrapping_add(j), ld, p, k, n.saturating_sub(j));
             _mm512_storeu_si512(dst.add(2 * j) as *mut _, v);
         }
     }
