@@ -156,8 +156,7 @@ unsafe fn product(op: &Op, c: *mut f32, start: Start, then: Then, s: &mut Scratc
                 match (e, w == 2 * TN) {
                     (Engine::Amx, true) => amx::block2(a, kp, b, np, pc),
                     (Engine::Amx, false) => amx::block1(a, kp, b, np, pc),
-                    (Engine::Dot, true) => dot::block2(a, kp, b, np, pc),
-                    (Engine::Dot, false) => dot::block1(a, kp, b, np, pc),
+                    (Engine::Dot, _) => dot::block(a, kp, b, np, w, pc),
                 }
             }
             epilogue(c, m, n, i0, j0, w.min(n - j0), pc, start, then);

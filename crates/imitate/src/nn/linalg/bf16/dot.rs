@@ -29,7 +29,8 @@ pub(super) fn available() -> bool {
     })
 }
 
-/// `C` rows `0..32`, columns `0..32` of the block into `c: [32, 32]`.
+/// `C` rows `0..32`, columns `0..w` (32 or 16) of the block into
+/// `c: [32, 32]` (at 16, `c`'s columns 16..32 untouched).
 ///
 /// `a` points at the block's first row of packed `A` (`kp` bf16 per row),
 /// `b` at its first column of packed `B` (`np` pairs per row).
@@ -37,30 +38,28 @@ pub(super) fn available() -> bool {
 /// # Safety
 /// [`available`] returned true; the packed operands cover the block.
 #[inline(always)]
-pub(super) unsafe fn block2(a: *const u16, kp: usize, b: *const u16, np: usize, c: *mut f32) {
-    for g in 0..4 {
-        let rows = Pairs {
-            at: a.add(8 * g * kp),
-            row: kp,
-            step: 2,
-        };
-        tile::<8, 2>(rows, b, 2 * np, kp / 2, c.add(8 * g * 2 * TN));
-    }
-}
-
-/// As [`block2`] for 16 columns (`c`'s columns 16..32 untouched).
-///
-/// # Safety
-/// As [`block2`].
-#[inline(always)]
-pub(super) unsafe fn block1(a: *const u16, kp: usize, b: *const u16, np: usize, c: *mut f32) {
-    for g in 0..2 {
-        let rows = Pairs {
-            at: a.add(16 * g * kp),
-            row: kp,
-            step: 2,
-        };
-        tile::<16, 1>(rows, b, 2 * np, kp / 2, c.add(16 * g * 2 * TN));
+pub(super) unsafe fn block(
+    a: *const u16,
+    kp: usize,
+    b: *const u16,
+    np: usize,
+    w: usize,
+    c: *mut f32,
+) {
+    // Row `r0` of the block's `A` as the tile's broadcast pairs.
+    let rows = |r0: usize| Pairs {
+        at: a.add(r0 * kp),
+        row: kp,
+        step: 2,
+    };
+    if w == 2 * TN {
+        for r0 in (0..32).step_by(8) {
+            tile::<8, 2>(rows(r0), b, 2 * np, kp / 2, c.add(r0 * 2 * TN));
+        }
+    } else {
+        for r0 in (0..32).step_by(16) {
+            tile::<16, 1>(rows(r0), b, 2 * np, kp / 2, c.add(r0 * 2 * TN));
+        }
     }
 }
 
@@ -71,7 +70,7 @@ pub(super) unsafe fn block1(a: *const u16, kp: usize, b: *const u16, np: usize, 
 /// pairs loaded), into `c`'s second half, then transposes it into `c`.
 ///
 /// # Safety
-/// As [`block2`]; `c` has room for two blocks.
+/// As [`block`]; `c` has room for two blocks.
 #[inline(always)]
 pub(super) unsafe fn block_t(
     x: *const u16,
