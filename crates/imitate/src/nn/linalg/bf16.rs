@@ -15,8 +15,9 @@
 //! Each product packs its operands first: `A` into bf16 rows `[mp, kp]`, `B`
 //! into the pair-interleaved rows both instructions read, `[kp/2, np, 2]`
 //! (`B[2q][j]` and `B[2q+1][j]` side by side), zeros in all padding (`mp`,
-//! `kp` multiples of 32, `np` of 16). A transposed `A` (weight gradients) is
-//! transposed on the way, 16×16 blocks of bf16 pairs in registers. The
+//! `kp` multiples of 32, `np` of 16). For AMX a transposed `A` (weight
+//! gradients) is transposed on the way, 16×16 blocks of bf16 pairs in
+//! registers; the dot engine packs it in `B`'s layout instead. The
 //! engines then compute `C` in blocks of 32 × 32 (or 32 × 16 at the right
 //! edge) into a scratch block, which one shared epilogue adds to the start
 //! and passes through the activation.
