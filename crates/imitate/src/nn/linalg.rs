@@ -1198,15 +1198,13 @@ mod tests {
     /// the second round; elsewhere both rounds run the one engine there is.)
     #[test]
     fn bf16_products_are_the_rounded_operands_products() {
-        for force_dot in [false, true] {
-            #[cfg(target_arch = "x86_64")]
-            bf16::FORCE_DOT.set(force_dot);
-            #[cfg(not(target_arch = "x86_64"))]
-            let _ = force_dot;
-            bf16_rounded_products();
-        }
+        bf16_rounded_products();
         #[cfg(target_arch = "x86_64")]
-        bf16::FORCE_DOT.set(false);
+        {
+            bf16::FORCE_DOT.set(true);
+            bf16_rounded_products();
+            bf16::FORCE_DOT.set(false);
+        }
     }
 
     fn bf16_rounded_products() {

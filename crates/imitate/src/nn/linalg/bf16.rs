@@ -46,7 +46,7 @@ pub(super) fn engine() -> Option<Engine> {
     let best = *ENGINE.get_or_init(|| {
         if amx::available() {
             Some(Engine::Amx)
-        } else if dot::available() {
+        } else if avx512_bf16() {
             Some(Engine::Dot)
         } else {
             None
@@ -57,6 +57,17 @@ pub(super) fn engine() -> Option<Engine> {
         return Some(Engine::Dot);
     }
     best
+}
+
+/// Whether this CPU has what the packing and the dot engine run on:
+/// AVX-512 F and BW, and AVX512-BF16 (`vcvtne2ps2bf16`, `vdpbf16ps`).
+fn avx512_bf16() -> bool {
+    static OK: OnceLock<bool> = OnceLock::new();
+    *OK.get_or_init(|| {
+        is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx512bw")
+            && is_x86_feature_detected!("avx512bf16")
+    })
 }
 
 #[cfg(test)]

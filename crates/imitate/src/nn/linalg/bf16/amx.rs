@@ -13,9 +13,7 @@ use super::{TK, TN};
 pub(super) fn available() -> bool {
     static OK: OnceLock<bool> = OnceLock::new();
     *OK.get_or_init(|| {
-        let simd = is_x86_feature_detected!("avx512f")
-            && is_x86_feature_detected!("avx512bw")
-            && is_x86_feature_detected!("avx512bf16");
+        let simd = super::avx512_bf16();
         // cpuid leaf 7, EDX: bit 22 AMX-BF16, bit 24 AMX-TILE.
         let leaf7 = __cpuid_count(7, 0);
         let amx = (leaf7.edx >> 22) & 1 == 1 && (leaf7.edx >> 24) & 1 == 1;

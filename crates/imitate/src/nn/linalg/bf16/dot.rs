@@ -14,20 +14,8 @@
 //! docs/benchmarks.md).
 
 use std::arch::x86_64::*;
-use std::sync::OnceLock;
 
 use super::TN;
-
-/// Whether this CPU runs `vdpbf16ps` on 512-bit registers (and the packing's
-/// AVX-512 BW instructions).
-pub(super) fn available() -> bool {
-    static OK: OnceLock<bool> = OnceLock::new();
-    *OK.get_or_init(|| {
-        is_x86_feature_detected!("avx512f")
-            && is_x86_feature_detected!("avx512bw")
-            && is_x86_feature_detected!("avx512bf16")
-    })
-}
 
 /// `C` rows `0..32`, columns `0..w` (32 or 16) of the block into
 /// `c: [32, 32]` (at 16, `c`'s columns 16..32 untouched).
@@ -36,7 +24,7 @@ pub(super) fn available() -> bool {
 /// `b` at its first column of packed `B` (`np` pairs per row).
 ///
 /// # Safety
-/// [`available`] returned true; the packed operands cover the block.
+/// [`super::avx512_bf16`] returned true; the packed operands cover the block.
 #[inline(always)]
 pub(super) unsafe fn block(
     a: *const u16,
