@@ -13,6 +13,9 @@
 //! [set]                       # config keys for every cell
 //! "eval.repeats" = 20
 //!
+//! [per_method.ess-infogail]   # config keys for one method's cells (after `set`)
+//! "method.gumbel_hard" = false
+//!
 //! [demos.reacher6]            # demonstration parameters per env
 //! imbalance = 100.0
 //! label_fraction = 0.005
@@ -118,6 +121,10 @@ pub struct SweepSpec {
     pub budget: BTreeMap<String, usize>,
     /// Config keys for every cell (`"eval.repeats" = 20`).
     pub set: BTreeMap<String, Value>,
+    /// Config keys per method, over `set` and under a variant's `set`. Why:
+    /// a key one method has and another lacks (`method.gumbel_hard`) cannot
+    /// go in `set`, which every method's config must take.
+    pub per_method: BTreeMap<String, BTreeMap<String, Value>>,
     /// Demonstration parameters per env.
     pub demos: BTreeMap<String, DemoParams>,
     /// Variants (none: one unnamed variant, folder `base`).
@@ -143,7 +150,8 @@ pub struct Cell {
     pub demo_params: DemoParams,
     /// Env parameters.
     pub env_params: BTreeMap<String, Value>,
-    /// Config assignments (`key`, TOML value), in order: the sweep's, then the variant's.
+    /// Config assignments (`key`, TOML value), in order: the sweep's, the
+    /// method's, then the variant's.
     pub set: Vec<(String, Value)>,
     /// Env steps, if the spec sets a budget for the env.
     pub env_steps: Option<usize>,
@@ -213,6 +221,15 @@ impl SweepSpec {
         for m in &self.methods {
             crate::algos::entry(m)?;
         }
+        if let Some(m) = self.per_method.keys().find(|m| !self.methods.contains(m)) {
+            return Err(Error::config(
+                &format!("per_method.{m}"),
+                format!(
+                    "`{m}` is not one of the sweep's methods ({})",
+                    self.methods.join(", ")
+                ),
+            ));
+        }
         let known = crate::env::names();
         for e in self
             .envs
@@ -227,6 +244,7 @@ impl SweepSpec {
                 });
             }
         }
+        self.check_configs()?;
         let mut names: Vec<&str> = self.variant.iter().map(|v| v.name.as_str()).collect();
         names.sort_unstable();
         if names.windows(2).any(|w| w[0] == w[1])
@@ -236,6 +254,45 @@ impl SweepSpec {
                 "variant.name",
                 "variants need distinct names of letters, digits, `-`, `_`, `.`",
             ));
+        }
+        Ok(())
+    }
+
+    /// Every method's config, under each variant, takes the keys the spec
+    /// gives it: a typo or a key of another method is refused at load, not
+    /// after hours of the cells before it.
+    fn check_configs(&self) -> Result<()> {
+        let base = Variant::default();
+        let variants = if self.variant.is_empty() {
+            std::slice::from_ref(&base)
+        } else {
+            &self.variant[..]
+        };
+        for v in variants {
+            for algo in &self.methods {
+                let mut sets = vec![("algo".to_string(), Value::String(algo.clone()))];
+                sets.extend(
+                    self.set
+                        .iter()
+                        .chain(self.per_method.get(algo).into_iter().flatten())
+                        .chain(&v.set)
+                        .map(|(k, v)| (k.clone(), v.clone())),
+                );
+                crate::algos::TrainConfig::build(None, &sets).map_err(|e| {
+                    let cells = if v.name.is_empty() {
+                        format!("the cells of {algo}")
+                    } else {
+                        format!("the cells of {algo} in variant `{}`", v.name)
+                    };
+                    match e {
+                        Error::Config { field, reason } => Error::Config {
+                            field,
+                            reason: format!("{reason} ({cells})"),
+                        },
+                        e => Error::config(&cells, e.to_string()),
+                    }
+                })?;
+            }
         }
         Ok(())
     }
@@ -266,13 +323,14 @@ impl SweepSpec {
                     (h ^ b as u64).wrapping_mul(0x100000001b3)
                 });
                 let demos = dir.join("demos").join(format!("{env}-{hash:016x}.npz"));
-                let mut set: Vec<(String, Value)> = self
-                    .set
-                    .iter()
-                    .map(|(k, v)| (k.clone(), v.clone()))
-                    .collect();
-                set.extend(v.set.iter().map(|(k, v)| (k.clone(), v.clone())));
                 for algo in &self.methods {
+                    let set: Vec<(String, Value)> = self
+                        .set
+                        .iter()
+                        .chain(self.per_method.get(algo).into_iter().flatten())
+                        .chain(&v.set)
+                        .map(|(k, v)| (k.clone(), v.clone()))
+                        .collect();
                     for &seed in &self.seeds {
                         out.push(Cell {
                             env: env.clone(),
@@ -394,5 +452,73 @@ mod tests {
                 .contains("nope")
         );
         assert!(toml::from_str::<SweepSpec>("nmae = 1").is_err());
+        // a key of one method's config, set for all, is refused naming the method
+        let gail = bad(&format!(
+            "{ok}methods = [\"gail\", \"ess-infogail\"]\n[set]\n\"method.gumbel_hard\" = false"
+        ));
+        assert!(
+            gail.contains("gumbel_hard") && gail.contains("(the cells of gail)"),
+            "{gail}"
+        );
+        let typo = bad(&format!(
+            "{ok}methods = [\"gail\"]\n[[variant]]\nname = \"v\"\nset = {{ \"ppo.epochz\" = 3 }}"
+        ));
+        assert!(
+            typo.contains("epochz") && typo.contains("variant `v`"),
+            "{typo}"
+        );
+        let other = bad(&format!(
+            "{ok}methods = [\"gail\"]\n[per_method.infogail]\n\"ppo.epochs\" = 3"
+        ));
+        assert!(other.contains("per_method.infogail"), "{other}");
+    }
+
+    #[test]
+    fn per_method_keys_reach_that_method_only_and_a_variant_overrides_them() {
+        let spec: SweepSpec = toml::from_str(
+            r#"
+            name = "t"
+            envs = ["trajectory2d"]
+            methods = ["gail", "ess-infogail"]
+            seeds = [0]
+            [set]
+            "ppo.epochs" = 4
+            [per_method.ess-infogail]
+            "method.gumbel_hard" = false
+            "ppo.epochs" = 5
+            [[variant]]
+            name = "soft"
+            [[variant]]
+            name = "six"
+            set = { "ppo.epochs" = 6 }
+            "#,
+        )
+        .unwrap();
+        spec.validate().unwrap();
+        let cells = spec.cells(Path::new("/s"));
+        let keys = |c: &Cell| {
+            c.set
+                .iter()
+                .map(|(k, v)| format!("{k}={v}"))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(cells[0].id(), "trajectory2d/soft/gail/s0");
+        assert_eq!(keys(&cells[0]), ["ppo.epochs=4"]);
+        assert_eq!(
+            keys(&cells[1]),
+            ["ppo.epochs=4", "method.gumbel_hard=false", "ppo.epochs=5"]
+        );
+        assert_eq!(cells[3].id(), "trajectory2d/six/ess-infogail/s0");
+        assert_eq!(
+            keys(&cells[3]).last().map(String::as_str),
+            Some("ppo.epochs=6")
+        );
+        // a variant's keys reach every method: one GAIL lacks is refused
+        let mut st = spec.clone();
+        st.variant[1]
+            .set
+            .insert("method.gumbel_hard".into(), Value::Boolean(true));
+        let e = st.validate().unwrap_err().to_string();
+        assert!(e.contains("gail in variant `six`"), "{e}");
     }
 }

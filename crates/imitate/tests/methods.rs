@@ -397,7 +397,10 @@ fn ablations_differ_from_the_full_method_only_where_documented() {
     );
     assert_eq!(full["learnable_prior"].as_bool(), Some(true));
     assert_eq!(no_gs["learnable_prior"].as_bool(), Some(false));
+    // fixed one-hot codes have nothing to pass straight through
+    assert_eq!(no_gs["gumbel_hard"].as_bool(), Some(false));
     no_gs.insert("learnable_prior".into(), true.into());
+    no_gs.insert("gumbel_hard".into(), full["gumbel_hard"].clone());
     assert_eq!(no_gs, full);
     no_rim.insert("rim".into(), full["rim"].clone());
     assert_eq!(no_rim, full);
@@ -412,6 +415,43 @@ fn every_method_config_survives_a_toml_round_trip() {
         let back = TrainConfig::from_toml(&toml::to_string(&cfg).unwrap(), "test").unwrap();
         assert_eq!(back, cfg, "{}", m.name);
     }
+}
+
+#[test]
+fn a_run_written_before_a_key_existed_reads_as_it_trained() {
+    // Runs trained with soft Gumbel-softmax codes before `method.gumbel_hard`
+    // existed, and before straight-through codes became the default.
+    let dir = tempfile::tempdir().unwrap();
+    let run = imitate::experiment::RunDir::create(dir.path(), false).unwrap();
+    let ess = TrainConfig::for_method("ess-infogail").unwrap();
+    assert!(ess.method["gumbel_hard"].as_bool().unwrap(), "the default");
+    let mut old = toml::Table::try_from(&ess).unwrap();
+    old["method"].as_table_mut().unwrap().remove("gumbel_hard");
+    std::fs::write(
+        dir.path().join("config.toml"),
+        toml::to_string(&old).unwrap(),
+    )
+    .unwrap();
+    let back = TrainConfig::from_run(&run).unwrap();
+    assert_eq!(back.method["gumbel_hard"].as_bool(), Some(false));
+    // a key the file has is kept, and a method without the key is left alone
+    std::fs::write(
+        dir.path().join("config.toml"),
+        toml::to_string(&ess).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(TrainConfig::from_run(&run).unwrap(), ess);
+    let gail = TrainConfig::for_method("gail").unwrap();
+    std::fs::write(
+        dir.path().join("config.toml"),
+        toml::to_string(&gail).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(TrainConfig::from_run(&run).unwrap(), gail);
+    // a hand-written config file takes today's defaults
+    let text = toml::to_string(&old).unwrap();
+    let today = TrainConfig::from_toml(&text, "c.toml").unwrap();
+    assert_eq!(today.method["gumbel_hard"].as_bool(), Some(true));
 }
 
 #[test]

@@ -242,6 +242,53 @@ fn check_types(t: &Table, algo: &str, key: &str) -> Result<()> {
     Ok(())
 }
 
+/// Keys added after runs were first written, with the value a run trained
+/// with when its `config.toml` (which lists every key of its day) lacks one.
+/// Why: a run's file is overlaid onto today's defaults, so a default changed
+/// later would otherwise change an old run when it is resumed or evaluated.
+pub const ABSENT_IN_OLD_RUNS: &[(&str, bool)] = &[
+    // soft Gumbel-softmax codes until straight-through codes became the default
+    ("method.gumbel_hard", false),
+];
+
+/// Puts the [`ABSENT_IN_OLD_RUNS`] values into a run's table where its
+/// method has the key and the file does not.
+fn fill_absent_in_old_run(t: &mut Table) -> Result<()> {
+    let algo = match t.get("algo") {
+        Some(Value::String(s)) => s.clone(),
+        _ => "ess-infogail".to_string(),
+    };
+    let defaults = to_table(&TrainConfig::for_method(&algo)?)?;
+    for &(key, old) in ABSENT_IN_OLD_RUNS {
+        let parts: Vec<&str> = key.split('.').collect();
+        let has = |mut node: &Table| {
+            for p in &parts[..parts.len() - 1] {
+                match node.get(*p) {
+                    Some(Value::Table(n)) => node = n,
+                    _ => return false,
+                }
+            }
+            node.contains_key(parts[parts.len() - 1])
+        };
+        if !has(&defaults) || has(t) {
+            continue;
+        }
+        let mut node = &mut *t;
+        for p in &parts[..parts.len() - 1] {
+            let slot = node
+                .entry(p.to_string())
+                .or_insert_with(|| Value::Table(Table::new()));
+            match slot {
+                Value::Table(n) => node = n,
+                // not a table: `build` names the file's mistake
+                _ => return Ok(()),
+            }
+        }
+        node.insert(parts[parts.len() - 1].to_string(), Value::Boolean(old));
+    }
+    Ok(())
+}
+
 impl TrainConfig {
     /// The default config of a method by name.
     pub fn for_method(algo: &str) -> Result<Self> {
@@ -316,10 +363,15 @@ impl TrainConfig {
         Self::build(Some(&t), &[]).map_err(|e| Error::format(what, e.to_string()))
     }
 
-    /// Reads a run directory's `config.toml`, as strictly as any other config.
+    /// Reads a run directory's `config.toml`, as strictly as any other
+    /// config; a key the file lacks because the run predates it reads as
+    /// the value that run trained with ([`ABSENT_IN_OLD_RUNS`]).
     pub fn from_run(run: &crate::experiment::RunDir) -> Result<Self> {
         let (text, path) = run.config_text()?;
-        Self::from_toml(&text, &path.display().to_string())
+        let what = path.display().to_string();
+        let mut t: Table = toml::from_str(&text).map_err(|e| Error::format(&what, e.message()))?;
+        fill_absent_in_old_run(&mut t)?;
+        Self::build(Some(&t), &[]).map_err(|e| Error::format(&what, e.to_string()))
     }
 
     /// Sets one dotted key (`"method.disc.batch"`, `"ppo.n_envs"`), strictly.

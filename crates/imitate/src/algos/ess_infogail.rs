@@ -47,12 +47,12 @@ pub struct EssInfoGailConfig {
     pub learnable_prior: bool,
     /// Gumbel-softmax temperature τ.
     pub gumbel_tau: f32,
-    /// Straight-through codes: the policy gets the one-hot argmax of each
-    /// Gumbel-softmax sample (the kind of code it is evaluated with) and `p(c)`
-    /// learns through the soft sample. Off: the soft sample itself (the
-    /// authors' code). Why: where only the code names the goal (Pusher), a
-    /// policy trained on soft codes blends goals.
-    #[serde(default)]
+    /// Straight-through codes (the default): the policy gets the one-hot
+    /// argmax of each Gumbel-softmax sample (the kind of code it is evaluated
+    /// with) and `p(c)` learns through the soft sample. Off: the soft sample
+    /// itself (the authors' code; the specs of the paper's tables pin it).
+    /// Why: where only the code names the goal (Pusher), a policy trained on
+    /// soft codes blends goals (docs/results-gumbel-hard.md).
     pub gumbel_hard: bool,
     /// Adam learning rate of the skill-distribution logits θ.
     pub prior_lr: f32,
@@ -107,7 +107,7 @@ impl Default for EssInfoGailConfig {
             task_reward_coef: 0.005,
             learnable_prior: true,
             gumbel_tau: 0.1,
-            gumbel_hard: false,
+            gumbel_hard: true,
             prior_lr: 1e-2,
             prior_first_epoch_only: true,
             prior_from_rim: true,
@@ -132,6 +132,8 @@ impl Default for EssInfoGailConfig {
 pub fn config_no_gs() -> EssInfoGailConfig {
     EssInfoGailConfig {
         learnable_prior: false,
+        // fixed one-hot codes: nothing to pass straight through
+        gumbel_hard: false,
         ..Default::default()
     }
 }
