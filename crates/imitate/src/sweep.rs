@@ -403,12 +403,18 @@ mod tests {
 
     use super::*;
 
+    /// A valid spec named `t` over the 2D task, with `body` after that.
+    fn spec_2d(body: &str) -> SweepSpec {
+        let text = format!("name = \"t\"\nenvs = [\"trajectory2d\"]\n{body}");
+        let spec: SweepSpec = toml::from_str(&text).unwrap();
+        spec.validate().unwrap();
+        spec
+    }
+
     #[test]
     fn a_grid_expands_to_cells_with_shared_demo_files() {
-        let spec: SweepSpec = toml::from_str(
+        let spec = spec_2d(
             r#"
-            name = "t"
-            envs = ["trajectory2d"]
             methods = ["gail", "ess-infogail"]
             seeds = [0, 1]
             [budget]
@@ -423,9 +429,7 @@ mod tests {
             demos = { imbalance = 40.0 }
             set = { "ppo.epochs" = 3 }
             "#,
-        )
-        .unwrap();
-        spec.validate().unwrap();
+        );
         let cells = spec.cells(Path::new("/s"));
         assert_eq!(cells.len(), 8);
         assert_eq!(cells[0].id(), "trajectory2d/imb20/gail/s0");
@@ -475,10 +479,8 @@ mod tests {
 
     #[test]
     fn per_method_keys_reach_that_method_only_and_a_variant_overrides_them() {
-        let spec: SweepSpec = toml::from_str(
+        let spec = spec_2d(
             r#"
-            name = "t"
-            envs = ["trajectory2d"]
             methods = ["gail", "ess-infogail"]
             seeds = [0]
             [set]
@@ -492,9 +494,7 @@ mod tests {
             name = "six"
             set = { "ppo.epochs" = 6 }
             "#,
-        )
-        .unwrap();
-        spec.validate().unwrap();
+        );
         let cells = spec.cells(Path::new("/s"));
         let keys = |c: &Cell| {
             c.set

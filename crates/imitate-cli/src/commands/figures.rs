@@ -15,6 +15,17 @@ use super::plot::{draw_legend, draw_png, err, palette, register_font};
 use super::report::moments;
 use crate::ui::Ui;
 
+/// A y-axis tick label with as many decimals as ticks about a tenth of
+/// `span` apart need, and never "-0.0" (a float just below zero).
+fn y_tick(y: f64, span: f64) -> String {
+    let decimals = (-(span.max(1e-9) / 10.0).log10().floor()).clamp(0.0, 6.0) as usize;
+    let s = format!("{y:.decimals$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),
+        _ => s,
+    }
+}
+
 /// A curve: `(x, mean, std, seeds)` points.
 type Curve = Vec<(f64, f64, f64, usize)>;
 
@@ -66,6 +77,7 @@ fn chart(
             .x_desc(x_desc)
             .y_desc(y_desc)
             .x_label_formatter(x_fmt)
+            .y_label_formatter(&|y| y_tick(*y, y1 - y0))
             .x_labels(x_labels)
             .label_style(("sans-serif", 15))
             .draw()
@@ -269,4 +281,16 @@ pub fn fig6(dir: &Path, out: &Path, md: &Path, ui: &Ui) -> Result<()> {
         .with_context(|| format!("writing {}", md.display()))?;
     ui.info(format!("wrote {} and {}", out.display(), md.display()));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn y_ticks_have_no_negative_zero() {
+        use super::y_tick;
+        assert_eq!(y_tick(-1e-17, 1.4), "0.0");
+        assert_eq!(y_tick(-0.2, 1.4), "-0.2");
+        assert_eq!(y_tick(0.85, 0.4), "0.85");
+        assert_eq!(y_tick(3.0, 40.0), "3");
+    }
 }
