@@ -184,13 +184,32 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
             .collect()
     };
     assert_eq!(metrics("cut"), metrics("full"), "the resumed cell differs");
-    // A variant that cannot run: retried once, reported, the others finish.
-    let bad = format!("{SPEC}\n[[variant]]\nname = \"ok\"\n\n[[variant]]\nname = \"bad\"\nset = {{ \"ppo.gamma\" = 2.0 }}\n");
-    std::fs::write(d.join("b.toml"), bad).unwrap();
+    // A key no method takes is refused when the spec loads, before any cell trains.
+    let typo = format!("{SPEC}\n[[variant]]\nname = \"bad\"\nset = {{ \"ppo.gamma\" = 2.0 }}\n");
+    std::fs::write(d.join("t.toml"), typo).unwrap();
+    let (ok, log) = imitate(d, &["sweep", "t.toml", "--dir", "sw1"]);
+    assert!(
+        !ok && log.contains("ppo.gamma") && log.contains("variant `bad`"),
+        "{log}"
+    );
+    assert!(
+        !d.join("sw1/trajectory2d").exists(),
+        "a cell trained: {log}"
+    );
+    // A variant that cannot run (its demonstration file is damaged): retried
+    // once, reported, the others finish.
+    let bad = format!("{SPEC}\n[[variant]]\nname = \"ok\"\n\n[[variant]]\nname = \"bad\"\ndemos = {{ imbalance = 3.0 }}\n");
+    std::fs::write(d.join("b.toml"), &bad).unwrap();
+    let spec = imitate::sweep::SweepSpec::load(&d.join("b.toml")).unwrap();
+    let cells = spec.cells(&d.join("sw2"));
+    let damaged = &cells.iter().find(|c| c.variant == "bad").unwrap().demos;
+    std::fs::create_dir_all(damaged.parent().unwrap()).unwrap();
+    std::fs::write(damaged, b"not an npz file").unwrap();
     let (ok, log) = imitate(d, &["sweep", "b.toml", "--dir", "sw2", "--jobs", "2"]);
     assert!(!ok, "{log}");
+    let name = damaged.file_name().unwrap().to_string_lossy();
     assert!(
-        log.contains("4 of 8 cells failed") && log.contains("ppo.gamma"),
+        log.contains("4 of 8 cells failed") && log.contains(name.as_ref()),
         "{log}"
     );
     let st: serde_json::Value =
