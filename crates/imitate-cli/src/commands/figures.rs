@@ -15,10 +15,17 @@ use super::plot::{draw_legend, draw_png, err, palette, register_font};
 use super::report::moments;
 use crate::ui::Ui;
 
-/// A y-axis tick label with as many decimals as ticks about a tenth of
-/// `span` apart need, and never "-0.0" (a float just below zero).
+/// A y-axis tick label with the decimals of the tick step (about a tenth of
+/// `span`, rounded up to 1, 2 or 5 times a power of ten, as the axis
+/// picks it), and never "-0.0" (a float just below zero).
 fn y_tick(y: f64, span: f64) -> String {
-    let decimals = (-(span.max(1e-9) / 10.0).log10().floor()).clamp(0.0, 6.0) as usize;
+    let raw = span.max(1e-9) / 10.0;
+    let p = 10f64.powf(raw.log10().floor());
+    let step = p * [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .find(|&m| raw <= m * p * (1.0 + 1e-9))
+        .unwrap_or(10.0);
+    let decimals = (-(step.log10() + 1e-9).floor()).clamp(0.0, 6.0) as usize;
     let s = format!("{y:.decimals$}");
     match s.strip_prefix('-') {
         Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),
@@ -175,7 +182,8 @@ pub fn fig5(dir: &Path, env: Option<&str>, out: &Path, ui: &Ui) -> Result<()> {
             })
             .collect();
         let seeds = c.iter().map(|p| p.3).max().unwrap_or(0);
-        curves.push((format!("{m} ({seeds} seeds)"), c));
+        let plural = if seeds == 1 { "" } else { "s" };
+        curves.push((format!("{m} ({seeds} seed{plural})"), c));
     }
     chart(
         out,
@@ -292,5 +300,7 @@ mod tests {
         assert_eq!(y_tick(-0.2, 1.4), "-0.2");
         assert_eq!(y_tick(0.85, 0.4), "0.85");
         assert_eq!(y_tick(3.0, 40.0), "3");
+        // a span just under 0.1 has ticks 0.01 apart
+        assert_eq!(y_tick(0.08, 0.093), "0.08");
     }
 }
