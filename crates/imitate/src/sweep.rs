@@ -262,24 +262,12 @@ impl SweepSpec {
     /// gives it: a typo or a key of another method is refused at load, not
     /// after hours of the cells before it.
     fn check_configs(&self) -> Result<()> {
-        let base = Variant::default();
-        let variants = if self.variant.is_empty() {
-            std::slice::from_ref(&base)
-        } else {
-            &self.variant[..]
-        };
-        for v in variants {
+        for v in self.variants().iter() {
             for algo in &self.methods {
                 let mut sets = vec![("algo".to_string(), Value::String(algo.clone()))];
-                sets.extend(
-                    self.set
-                        .iter()
-                        .chain(self.per_method.get(algo).into_iter().flatten())
-                        .chain(&v.set)
-                        .map(|(k, v)| (k.clone(), v.clone())),
-                );
+                sets.extend(self.sets(algo, v));
                 crate::algos::TrainConfig::build(None, &sets).map_err(|e| {
-                    let cells = if v.name.is_empty() {
+                    let cells = if self.variant.is_empty() {
                         format!("the cells of {algo}")
                     } else {
                         format!("the cells of {algo} in variant `{}`", v.name)
@@ -297,20 +285,36 @@ impl SweepSpec {
         Ok(())
     }
 
+    /// The variants, or the one unnamed variant (folder `base`) of a spec without any.
+    fn variants(&self) -> std::borrow::Cow<'_, [Variant]> {
+        if self.variant.is_empty() {
+            vec![Variant {
+                name: "base".into(),
+                ..Default::default()
+            }]
+            .into()
+        } else {
+            self.variant.as_slice().into()
+        }
+    }
+
+    /// The config assignments of `algo`'s cells in variant `v`: the sweep's,
+    /// the method's, then the variant's.
+    fn sets(&self, algo: &str, v: &Variant) -> Vec<(String, Value)> {
+        self.set
+            .iter()
+            .chain(self.per_method.get(algo).into_iter().flatten())
+            .chain(&v.set)
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect()
+    }
+
     /// Every cell, in a stable order (env, variant, method, seed), under `dir`.
     pub fn cells(&self, dir: &Path) -> Vec<Cell> {
-        let base = [Variant {
-            name: "base".into(),
-            ..Default::default()
-        }];
-        let variants: &[Variant] = if self.variant.is_empty() {
-            &base
-        } else {
-            &self.variant
-        };
+        let variants = self.variants();
         let mut out = Vec::new();
         for env in &self.envs {
-            for v in variants {
+            for v in variants.iter() {
                 let demo_params = self
                     .demos
                     .get(env)
@@ -324,13 +328,7 @@ impl SweepSpec {
                 });
                 let demos = dir.join("demos").join(format!("{env}-{hash:016x}.npz"));
                 for algo in &self.methods {
-                    let set: Vec<(String, Value)> = self
-                        .set
-                        .iter()
-                        .chain(self.per_method.get(algo).into_iter().flatten())
-                        .chain(&v.set)
-                        .map(|(k, v)| (k.clone(), v.clone()))
-                        .collect();
+                    let set = self.sets(algo, v);
                     for &seed in &self.seeds {
                         out.push(Cell {
                             env: env.clone(),
