@@ -39,7 +39,7 @@ pub enum Command {
     Plot(commands::plot::Args),
     /// Train PPO on one mode's true task reward (a check of the RL side alone).
     TaskPpo(commands::task_ppo::Args),
-    /// Train the expert of one mode of an env (PPO on the mode's reward).
+    /// Train the expert of one mode of an env (PPO or SAC on the mode's reward).
     Expert(commands::expert::Args),
     /// Summarise run directories into one markdown table (mean ± std over seeds).
     Report(commands::report::Args),

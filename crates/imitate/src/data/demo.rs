@@ -437,7 +437,7 @@ impl DemoSet {
                 found: self.env_id.clone(),
             });
         }
-        if self.env_params != spec.params {
+        if !crate::env::same_dynamics(&self.env_params, &spec.params) {
             return Err(Error::EnvMismatch {
                 path: path.into(),
                 expected: format!("{} with {}", spec.id, spec.params),

@@ -231,27 +231,45 @@ pub fn with_params<T: Serialize + serde::de::DeserializeOwned>(
     }
 }
 
+/// Env parameters that change only the training reward, not what happens:
+/// an expert or a demonstration file made without them serves a run with them.
+pub const TRAINING_REWARD_PARAMS: &[&str] = &["shared_reward"];
+
+/// Whether env parameters `a` and `b` make the same dynamics and evaluation
+/// (equal but for [`TRAINING_REWARD_PARAMS`]).
+pub fn same_dynamics(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+    let strip = |v: &serde_json::Value| {
+        let mut v = v.clone();
+        if let Some(o) = v.as_object_mut() {
+            for k in TRAINING_REWARD_PARAMS {
+                o.remove(*k);
+            }
+        }
+        v
+    };
+    strip(a) == strip(b)
+}
+
 /// Overlays the fields of `patch` on `base` (both as JSON objects), refusing
 /// unknown fields so that a typo is an error rather than a silent default.
+/// A key `base` does not serialise may still be a field (one left out at its
+/// default); the config's `deny_unknown_fields` decides.
 pub fn merge_json<T: Serialize + serde::de::DeserializeOwned>(
     base: &T,
     patch: &serde_json::Value,
 ) -> Result<T> {
     let mut v = serde_json::to_value(base).expect("config serialises");
-    match (v.as_object_mut(), patch.as_object()) {
+    let mut absent = Vec::new();
+    let known = match (v.as_object_mut(), patch.as_object()) {
         (Some(obj), Some(p)) => {
+            let known = obj.keys().cloned().collect::<Vec<_>>().join(", ");
             for (k, val) in p {
                 if !obj.contains_key(k) {
-                    return Err(Error::config(
-                        k,
-                        format!(
-                            "unknown parameter (known: {})",
-                            obj.keys().cloned().collect::<Vec<_>>().join(", ")
-                        ),
-                    ));
+                    absent.push(k.clone());
                 }
                 obj.insert(k.clone(), val.clone());
             }
+            known
         }
         _ => {
             return Err(Error::config(
@@ -259,6 +277,21 @@ pub fn merge_json<T: Serialize + serde::de::DeserializeOwned>(
                 "expected a table of parameters",
             ))
         }
-    }
-    serde_json::from_value(v).map_err(|e| Error::config("env.params", e.to_string()))
+    };
+    serde_json::from_value(v).map_err(|e| {
+        let msg = e.to_string();
+        match absent
+            .iter()
+            .find(|k| msg.contains(&format!("unknown field `{k}`")))
+        {
+            Some(k) => {
+                // serde names every field, those left out at their default too
+                let fields = msg.split_once("expected ").map_or(known.clone(), |(_, r)| {
+                    r.trim_start_matches("one of ").replace('`', "")
+                });
+                Error::config(k, format!("unknown parameter (known: {fields})"))
+            }
+            None => Error::config("env.params", msg),
+        }
+    })
 }

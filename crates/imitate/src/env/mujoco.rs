@@ -5,8 +5,8 @@
 //! |---|---|---|---|---|---|
 //! | `reacher6` | 6 targets | 6 | 50 | `-Σa²` | `-‖tip − target_k‖ − Σa²` |
 //! | `pusher6` | 6 goals | 20 | 100 | `-0.1Σa²` | gymnasium's Pusher reward with goal k |
-//! | `walker2d` | forward, backward, balance | 17 | 1000 | `healthy − 1e-3Σa²` | `g_k(v_x) + healthy − 1e-3Σa²` |
-//! | `humanoid` | forward, backward, balance | 348 | 1000 | `5·healthy − costs` | `1.25·g_k(v_x) + 5·healthy − costs` |
+//! | `walker2d` | forward, backward, balance | 17 | 1000 | `healthy − 1e-3Σa²`* | `g_k(v_x) + healthy − 1e-3Σa²` |
+//! | `humanoid` | forward, backward, balance | 348 | 1000 | `5·healthy − costs`* | `1.25·g_k(v_x) + 5·healthy − costs` |
 //!
 //! with `g_0(v) = v` (run forward), `g_1(v) = −v` (run backward), `g_2(v) =
 //! −|v|` (balance). The goal never enters the observation (Reacher drops the
@@ -14,6 +14,8 @@
 //! mode is visible only in the behaviour. The training reward is the same for
 //! every mode (it would otherwise leak the label); the mode's reward is
 //! [`StepResult::eval_reward`], which experts are trained on.
+//! (*) `shared_reward = "authors"` gives the authors' code's instead
+//! ([`SharedReward::Authors`]).
 //!
 //! Actions are in `[-1, 1]` and scaled to the actuator range (Pusher ±2,
 //! Humanoid ±0.4); the costs use the scaled action, as gymnasium does.
@@ -114,6 +116,33 @@ pub struct LocomotionConfig {
     pub reset_noise: f64,
     /// End the episode when the body falls (gymnasium's default).
     pub terminate_when_unhealthy: bool,
+    /// The training reward every mode shares (left out of the recorded
+    /// parameters at its default, so files written before it existed match).
+    #[serde(default, skip_serializing_if = "SharedReward::is_default")]
+    pub shared_reward: SharedReward,
+}
+
+/// The training reward a locomotion task gives every mode alike (what
+/// `method.task_reward_coef` weighs in the imitation reward; the evaluation
+/// reward stays the mode's own).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SharedReward {
+    /// gymnasium's alive bonus minus its costs: `bonus·healthy − costs`
+    /// (bonus 1 Walker2d, 5 Humanoid).
+    #[default]
+    Alive,
+    /// The authors' code: `0.6·w·|v_x| + 0.3·h`, h = 1 while healthy and −100
+    /// on the step that ends the episode in a fall (w = 1.25 Humanoid, 1
+    /// Walker2d; no costs). It pays for moving either way, so it does not leak
+    /// the mode, but it works against the balance mode.
+    Authors,
+}
+
+impl SharedReward {
+    fn is_default(&self) -> bool {
+        *self == SharedReward::Alive
+    }
 }
 
 impl LocomotionConfig {
@@ -122,8 +151,37 @@ impl LocomotionConfig {
             max_steps: 1000,
             reset_noise: if kind == Kind::Humanoid { 1e-2 } else { 5e-3 },
             terminate_when_unhealthy: true,
+            shared_reward: SharedReward::Alive,
         }
     }
+}
+
+/// `(shared training reward, mode's evaluation reward)` of a locomotion step
+/// of `kind` in mode `mode` (0 forward, 1 backward, 2 balance).
+fn locomotion_rewards(kind: Kind, c: &LocomotionConfig, mode: usize, s: &GymStep) -> (f64, f64) {
+    let (w, bonus) = match kind {
+        Kind::Humanoid => (1.25, 5.0),
+        _ => (1.0, 1.0),
+    };
+    let base = bonus * f64::from(u8::from(s.healthy)) - s.ctrl_cost - s.contact_cost;
+    let v = s.x_velocity;
+    let g = match mode {
+        0 => v,
+        1 => -v,
+        _ => -v.abs(),
+    };
+    let shared = match c.shared_reward {
+        SharedReward::Alive => base,
+        SharedReward::Authors => {
+            let h = if c.terminate_when_unhealthy && !s.healthy {
+                -100.0
+            } else {
+                f64::from(u8::from(s.healthy))
+            };
+            0.6 * w * v.abs() + 0.3 * h
+        }
+    };
+    (shared, base + w * g)
 }
 
 /// The task-specific part of a [`MultiGoalEnv`].
@@ -291,20 +349,7 @@ impl MultiGoalEnv {
         match &self.task {
             // gymnasium's reward is the goal's; without the goal only the control cost is left.
             Task::Reacher(_) | Task::Pusher(_) => (-s.ctrl_cost, s.reward),
-            Task::Locomotion(_) => {
-                let (w, bonus) = match self.gym.kind {
-                    Kind::Humanoid => (1.25, 5.0),
-                    _ => (1.0, 1.0),
-                };
-                let base = bonus * f64::from(u8::from(s.healthy)) - s.ctrl_cost - s.contact_cost;
-                let v = s.x_velocity;
-                let g = match self.mode {
-                    0 => v,
-                    1 => -v,
-                    _ => -v.abs(),
-                };
-                (base, base + w * g)
-            }
+            Task::Locomotion(c) => locomotion_rewards(self.gym.kind, c, self.mode, s),
         }
     }
 }
@@ -445,5 +490,86 @@ impl Env for MultiGoalEnv {
             }
         };
         Some([p[0] as f32, p[1] as f32])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn step(v: f64, healthy: bool) -> GymStep {
+        GymStep {
+            x_velocity: v,
+            healthy,
+            terminated: !healthy,
+            ctrl_cost: 0.25,
+            contact_cost: 0.125,
+            ..GymStep::default()
+        }
+    }
+
+    /// The default shared reward is the alive bonus minus the costs; the
+    /// authors' pays for speed either way and −100·0.3 for a fall; the
+    /// evaluation reward is the mode's either way.
+    #[test]
+    fn shared_rewards_are_the_alive_bonus_or_the_authors() {
+        let mut c = LocomotionConfig::for_kind(Kind::Humanoid);
+        let (shared, eval) = locomotion_rewards(Kind::Humanoid, &c, 1, &step(-2.0, true));
+        assert_eq!(shared, 5.0 - 0.375);
+        assert_eq!(eval, 5.0 - 0.375 + 1.25 * 2.0);
+        c.shared_reward = SharedReward::Authors;
+        let (shared, eval2) = locomotion_rewards(Kind::Humanoid, &c, 1, &step(-2.0, true));
+        assert_eq!(shared, 0.6 * 1.25 * 2.0 + 0.3);
+        assert_eq!(eval2, eval);
+        let (fall, _) = locomotion_rewards(Kind::Humanoid, &c, 2, &step(2.0, false));
+        assert_eq!(fall, 0.6 * 1.25 * 2.0 - 30.0);
+        c.terminate_when_unhealthy = false;
+        let (down, _) = locomotion_rewards(Kind::Humanoid, &c, 2, &step(2.0, false));
+        assert_eq!(down, 0.6 * 1.25 * 2.0);
+        let w = LocomotionConfig {
+            shared_reward: SharedReward::Authors,
+            ..LocomotionConfig::for_kind(Kind::Walker2d)
+        };
+        let (shared, eval) = locomotion_rewards(Kind::Walker2d, &w, 0, &step(3.0, true));
+        assert_eq!(shared, 0.6 * 3.0 + 0.3);
+        assert_eq!(eval, 1.0 - 0.375 + 3.0);
+    }
+
+    /// The default is left out of the recorded parameters, so demonstration
+    /// files and experts written before the key existed still match; a
+    /// typo is refused naming the parameters there are.
+    #[test]
+    fn the_default_shared_reward_is_not_recorded() {
+        let alive = serde_json::to_value(LocomotionConfig::for_kind(Kind::Walker2d)).unwrap();
+        assert!(alive.get("shared_reward").is_none(), "{alive}");
+        let p = serde_json::json!({ "shared_reward": "authors" });
+        let c = with_params(LocomotionConfig::for_kind(Kind::Walker2d), Some(&p)).unwrap();
+        assert_eq!(c.shared_reward, SharedReward::Authors);
+        assert_eq!(
+            serde_json::to_value(&c).unwrap()["shared_reward"],
+            "authors"
+        );
+        let bad = serde_json::json!({ "shared_reward": "mine" });
+        assert!(with_params(LocomotionConfig::for_kind(Kind::Walker2d), Some(&bad)).is_err());
+        let typo = serde_json::json!({ "shared": "authors" });
+        let e = (with_params(LocomotionConfig::for_kind(Kind::Walker2d), Some(&typo)))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`shared`") && e.contains("shared_reward") && e.contains("reset_noise"),
+            "{e}"
+        );
+        let env = make("humanoid", Some(&p)).unwrap();
+        assert_eq!(env.spec().params["shared_reward"], "authors");
+        // The experts and demonstrations of the default serve it; other parameters do not.
+        let default = make("humanoid", None).unwrap().spec().params.clone();
+        assert!(super::super::same_dynamics(&default, &env.spec().params));
+        let noise = serde_json::json!({ "reset_noise": 0.02 });
+        let other = make("humanoid", Some(&noise))
+            .unwrap()
+            .spec()
+            .params
+            .clone();
+        assert!(!super::super::same_dynamics(&default, &other));
     }
 }

@@ -640,7 +640,10 @@ fn read_checked(
 ) -> Result<(ExpertRecord, PathBuf, PathBuf)> {
     let rec = read_record(dir, mode)?;
     let (weights, path) = expert_paths(dir, mode);
-    if rec.env.id != spec.id || rec.env.params != spec.params || rec.mode != mode {
+    if rec.env.id != spec.id
+        || !crate::env::same_dynamics(&rec.env.params, &spec.params)
+        || rec.mode != mode
+    {
         return Err(Error::EnvMismatch {
             path,
             expected: format!("{} mode {mode} with params {}", spec.id, spec.params),
