@@ -412,29 +412,74 @@ fn run_local(
         {
             last_report = Instant::now();
             let left = (running.len(), pending.len());
-            ui.info(progress_line(status, left, &durations, a.jobs, start));
+            let under_way: Vec<_> = (running.iter())
+                .map(|r| cell_progress(&cells[r.0].dir))
+                .collect();
+            let eta = eta_seconds(&durations, &under_way, pending.len(), a.jobs);
+            ui.info(progress_line(status, left, eta, start));
         }
     }
     Ok(())
 }
 
+/// How far a running cell is, from its run directory: `(env steps done,
+/// env steps in all, seconds of training)`; `None` before its first iteration.
+fn cell_progress(dir: &Path) -> Option<(f64, f64, f64)> {
+    let config: toml::Table = std::fs::read_to_string(dir.join("config.toml"))
+        .ok()?
+        .parse()
+        .ok()?;
+    let total = config.get("total_env_steps")?.as_integer()? as f64;
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).ok()?;
+    let mut lines = metrics.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let last: Vec<&str> = lines.last()?.split(',').collect();
+    let col = |name: &str| -> Option<f64> {
+        let i = header.iter().position(|h| *h == name)?;
+        last.get(i)?.parse().ok()
+    };
+    Some((col("env_steps")?, total, col("wall_s")?))
+}
+
+/// Seconds until a sweep ends with `parallel` cells at once: the finished
+/// cells' mean `durations` for each pending cell, and for each running one
+/// what its own pace leaves (`under_way`, from [`cell_progress`]). Before any
+/// cell has finished, the running cells' paces stand in for the mean.
+fn eta_seconds(
+    durations: &[f64],
+    under_way: &[Option<(f64, f64, f64)>],
+    pending: usize,
+    parallel: usize,
+) -> Option<f64> {
+    // (seconds left, seconds in all) of each running cell with a pace
+    let paced: Vec<(f64, f64)> = (under_way.iter().flatten())
+        .filter(|(done, _, secs)| *done > 0.0 && *secs > 0.0)
+        .map(|&(done, total, secs)| {
+            let per_step = secs / done;
+            (((total - done) * per_step).max(0.0), total * per_step)
+        })
+        .collect();
+    let mean = |v: &mut dyn Iterator<Item = f64>| {
+        let (n, sum) = v.fold((0usize, 0.0), |(n, s), x| (n + 1, s + x));
+        (n > 0).then(|| sum / n as f64)
+    };
+    let per_cell =
+        mean(&mut durations.iter().copied()).or_else(|| mean(&mut paced.iter().map(|p| p.1)))?;
+    let unpaced = under_way.len() - paced.len();
+    let left: f64 = paced.iter().map(|p| p.0).sum::<f64>() + (unpaced + pending) as f64 * per_cell;
+    Some(left / parallel.max(1) as f64)
+}
+
 /// `[time] done, running, failed, pending; ETA` of a sweep; `left` is
-/// (running, pending); the ETA assumes `parallel` cells at once.
+/// (running, pending).
 fn progress_line(
     status: &BTreeMap<String, CellStatus>,
     left: (usize, usize),
-    durations: &[f64],
-    parallel: usize,
+    eta: Option<f64>,
     start: Instant,
 ) -> String {
     let count = |s: &str| status.values().filter(|c| c.status == s).count();
-    let eta = if durations.is_empty() {
-        "ETA unknown".to_string()
-    } else {
-        let mean = durations.iter().sum::<f64>() / durations.len() as f64;
-        let n = (left.0 + left.1) as f64;
-        format!("ETA {:.0}s", mean * n / parallel.max(1) as f64)
-    };
+    let eta = eta.map_or("ETA unknown".to_string(), |s| format!("ETA {s:.0}s"));
     format!(
         "[{:.0}s] {} done, {} running, {} failed, {} pending; {eta}",
         start.elapsed().as_secs_f64(),
@@ -577,13 +622,9 @@ fn run_ray(
         write_status(dir, name, status)?;
         if st != "running" {
             let queued = left.saturating_sub(running);
-            ui.info(progress_line(
-                status,
-                (running, queued),
-                &durations,
-                running.max(1),
-                start,
-            ));
+            // the cells run on the cluster: no pace to read here
+            let eta = eta_seconds(&durations, &[], running + queued, running.max(1));
+            ui.info(progress_line(status, (running, queued), eta, start));
         }
     }
     let exit = child.wait()?;
@@ -609,4 +650,48 @@ fn run_ray(
     }
     write_status(dir, name, status)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Before a cell finishes, the running cells' paces give the ETA; after,
+    /// the finished cells' mean stands for each pending one.
+    #[test]
+    fn the_eta_follows_the_running_cells_pace() {
+        assert_eq!(eta_seconds(&[], &[None, None], 3, 2), None);
+        // one cell 1/4 through in 100 s (400 s in all), one not started
+        let running = [Some((250.0, 1000.0, 100.0)), None];
+        // 300 s left for it, 400 s for the other and for each of 2 pending, 2 at once
+        assert_eq!(
+            eta_seconds(&[], &running, 2, 2),
+            Some((300.0 + 3.0 * 400.0) / 2.0)
+        );
+        assert_eq!(
+            eta_seconds(&[200.0], &running, 2, 2),
+            Some((300.0 + 3.0 * 200.0) / 2.0)
+        );
+        assert_eq!(eta_seconds(&[200.0], &[], 0, 2), Some(0.0));
+    }
+
+    /// A run directory's pace is read from its config and last metrics row.
+    #[test]
+    fn a_cells_progress_is_read_from_its_files() {
+        let dir = std::env::temp_dir().join(format!("imitate-eta-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        assert_eq!(cell_progress(&dir), None);
+        std::fs::write(
+            dir.join("config.toml"),
+            "algo = \"gail\"\ntotal_env_steps = 2000\n",
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("metrics.csv"),
+            "iteration,env_steps,wall_s,x\n1,500,2.5,0\n2,1000,5.0,\n",
+        )
+        .unwrap();
+        assert_eq!(cell_progress(&dir), Some((1000.0, 2000.0, 5.0)));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
