@@ -231,17 +231,19 @@ pub fn with_params<T: Serialize + serde::de::DeserializeOwned>(
     }
 }
 
-/// Env parameters that change only the training reward, not what happens:
-/// an expert or a demonstration file made without them serves a run with them.
-pub const TRAINING_REWARD_PARAMS: &[&str] = &["shared_reward"];
+/// Env parameters that change only a reward (the shared training reward, or
+/// the balance anchor an expert trains on), not the dynamics or the
+/// observations: an expert or a demonstration file made without them serves
+/// a run with them, and the other way round.
+pub const REWARD_ONLY_PARAMS: &[&str] = &["shared_reward", "balance_anchor"];
 
 /// Whether env parameters `a` and `b` make the same dynamics and evaluation
-/// (equal but for [`TRAINING_REWARD_PARAMS`]).
+/// (equal but for [`REWARD_ONLY_PARAMS`]).
 pub fn same_dynamics(a: &serde_json::Value, b: &serde_json::Value) -> bool {
     let strip = |v: &serde_json::Value| {
         let mut v = v.clone();
         if let Some(o) = v.as_object_mut() {
-            for k in TRAINING_REWARD_PARAMS {
+            for k in REWARD_ONLY_PARAMS {
                 o.remove(*k);
             }
         }

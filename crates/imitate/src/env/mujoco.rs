@@ -120,6 +120,18 @@ pub struct LocomotionConfig {
     /// parameters at its default, so files written before it existed match).
     #[serde(default, skip_serializing_if = "SharedReward::is_default")]
     pub shared_reward: SharedReward,
+    /// Balance mode only: its evaluation reward also pays `−balance_anchor·|x −
+    /// x₀|` per step (x₀ the root's start position). For training a balance
+    /// expert: the per-step `−|v_x|` is too weak to stop a slow creep (a
+    /// Humanoid expert drifted 0.7 m at 0.04 m/s), the offset is not. It is a
+    /// reward-only parameter (see [`super::REWARD_ONLY_PARAMS`]), 0 by default
+    /// and then left out of the recorded parameters.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub balance_anchor: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// The training reward a locomotion task gives every mode alike (what
@@ -152,13 +164,21 @@ impl LocomotionConfig {
             reset_noise: if kind == Kind::Humanoid { 1e-2 } else { 5e-3 },
             terminate_when_unhealthy: true,
             shared_reward: SharedReward::Alive,
+            balance_anchor: 0.0,
         }
     }
 }
 
 /// `(shared training reward, mode's evaluation reward)` of a locomotion step
-/// of `kind` in mode `mode` (0 forward, 1 backward, 2 balance).
-fn locomotion_rewards(kind: Kind, c: &LocomotionConfig, mode: usize, s: &GymStep) -> (f64, f64) {
+/// of `kind` in mode `mode` (0 forward, 1 backward, 2 balance), `dx` the
+/// root's offset from its start position.
+fn locomotion_rewards(
+    kind: Kind,
+    c: &LocomotionConfig,
+    mode: usize,
+    s: &GymStep,
+    dx: f64,
+) -> (f64, f64) {
     let (w, bonus) = match kind {
         Kind::Humanoid => (1.25, 5.0),
         _ => (1.0, 1.0),
@@ -169,6 +189,11 @@ fn locomotion_rewards(kind: Kind, c: &LocomotionConfig, mode: usize, s: &GymStep
         0 => v,
         1 => -v,
         _ => -v.abs(),
+    };
+    let anchor = if mode == 2 {
+        c.balance_anchor * dx.abs()
+    } else {
+        0.0
     };
     let shared = match c.shared_reward {
         SharedReward::Alive => base,
@@ -181,7 +206,7 @@ fn locomotion_rewards(kind: Kind, c: &LocomotionConfig, mode: usize, s: &GymStep
             0.6 * w * v.abs() + 0.3 * h
         }
     };
-    (shared, base + w * g)
+    (shared, base + w * g - anchor)
 }
 
 /// The task-specific part of a [`MultiGoalEnv`].
@@ -201,6 +226,8 @@ pub struct MultiGoalEnv {
     ctrl_scale: f64,
     mode: usize,
     t: usize,
+    /// Locomotion: the root's x at the episode's start.
+    x_start: f64,
     ctrl: Vec<f64>,
     gym_obs: Vec<f64>,
     rng: Rng,
@@ -268,10 +295,11 @@ impl MultiGoalEnv {
                 (c.goals.len(), c.max_steps, serde_json::to_value(c), 20)
             }
             Task::Locomotion(c) => {
-                if c.max_steps < 1 || c.reset_noise.is_nan() || c.reset_noise < 0.0 {
+                let bad = |x: f64| !x.is_finite() || x < 0.0;
+                if c.max_steps < 1 || bad(c.reset_noise) || bad(c.balance_anchor) {
                     return Err(Error::config(
                         "env.params",
-                        "max_steps ≥ 1 and reset_noise ≥ 0 required",
+                        "max_steps ≥ 1, reset_noise ≥ 0 and balance_anchor ≥ 0 required",
                     ));
                 }
                 (3, c.max_steps, serde_json::to_value(c), gym.obs_dim())
@@ -299,6 +327,7 @@ impl MultiGoalEnv {
             ctrl_scale,
             mode: 0,
             t: 0,
+            x_start: 0.0,
             rng: seeded(0),
         })
     }
@@ -349,7 +378,10 @@ impl MultiGoalEnv {
         match &self.task {
             // gymnasium's reward is the goal's; without the goal only the control cost is left.
             Task::Reacher(_) | Task::Pusher(_) => (-s.ctrl_cost, s.reward),
-            Task::Locomotion(c) => locomotion_rewards(self.gym.kind, c, self.mode, s),
+            Task::Locomotion(c) => {
+                let dx = self.gym.sim.data.qpos()[0] - self.x_start;
+                locomotion_rewards(self.gym.kind, c, self.mode, s, dx)
+            }
         }
     }
 }
@@ -401,6 +433,7 @@ impl Env for MultiGoalEnv {
         self.gym
             .set_state(&qpos, &qvel)
             .expect("state sizes come from the model");
+        self.x_start = qpos[0];
         self.gym.observe(&mut self.gym_obs);
         self.write_obs(obs);
         self.mode
@@ -443,6 +476,7 @@ impl Env for MultiGoalEnv {
         Some(serde_json::json!({
             "mode": self.mode,
             "t": self.t,
+            "x_start": self.x_start,
             "rng": self.rng.state(),
             "time": s.time,
             "qpos": s.qpos,
@@ -476,6 +510,11 @@ impl Env for MultiGoalEnv {
             why: "saved random state is all zero".into(),
         })?;
         self.t = super::state_field(&id, s, "t")?;
+        // States saved before the anchor existed lack it; only the anchor reads it.
+        self.x_start = match s.get("x_start") {
+            Some(_) => super::state_field(&id, s, "x_start")?,
+            None => sim.qpos.first().copied().unwrap_or(0.0),
+        };
         self.mode = mode;
         Ok(())
     }
@@ -514,25 +553,84 @@ mod tests {
     #[test]
     fn shared_rewards_are_the_alive_bonus_or_the_authors() {
         let mut c = LocomotionConfig::for_kind(Kind::Humanoid);
-        let (shared, eval) = locomotion_rewards(Kind::Humanoid, &c, 1, &step(-2.0, true));
+        let (shared, eval) = locomotion_rewards(Kind::Humanoid, &c, 1, &step(-2.0, true), 0.0);
         assert_eq!(shared, 5.0 - 0.375);
         assert_eq!(eval, 5.0 - 0.375 + 1.25 * 2.0);
         c.shared_reward = SharedReward::Authors;
-        let (shared, eval2) = locomotion_rewards(Kind::Humanoid, &c, 1, &step(-2.0, true));
+        let (shared, eval2) = locomotion_rewards(Kind::Humanoid, &c, 1, &step(-2.0, true), 0.0);
         assert_eq!(shared, 0.6 * 1.25 * 2.0 + 0.3);
         assert_eq!(eval2, eval);
-        let (fall, _) = locomotion_rewards(Kind::Humanoid, &c, 2, &step(2.0, false));
+        let (fall, _) = locomotion_rewards(Kind::Humanoid, &c, 2, &step(2.0, false), 0.0);
         assert_eq!(fall, 0.6 * 1.25 * 2.0 - 30.0);
         c.terminate_when_unhealthy = false;
-        let (down, _) = locomotion_rewards(Kind::Humanoid, &c, 2, &step(2.0, false));
+        let (down, _) = locomotion_rewards(Kind::Humanoid, &c, 2, &step(2.0, false), 0.0);
         assert_eq!(down, 0.6 * 1.25 * 2.0);
         let w = LocomotionConfig {
             shared_reward: SharedReward::Authors,
             ..LocomotionConfig::for_kind(Kind::Walker2d)
         };
-        let (shared, eval) = locomotion_rewards(Kind::Walker2d, &w, 0, &step(3.0, true));
+        let (shared, eval) = locomotion_rewards(Kind::Walker2d, &w, 0, &step(3.0, true), 0.0);
         assert_eq!(shared, 0.6 * 3.0 + 0.3);
         assert_eq!(eval, 1.0 - 0.375 + 3.0);
+    }
+
+    /// The anchor costs the balance mode `anchor·|dx|` and no other mode
+    /// anything; the shared reward never sees it.
+    #[test]
+    fn the_balance_anchor_costs_the_offset_in_the_balance_mode_only() {
+        let plain = LocomotionConfig::for_kind(Kind::Humanoid);
+        let c = LocomotionConfig {
+            balance_anchor: 0.5,
+            ..plain.clone()
+        };
+        for mode in 0..3 {
+            let (s0, e0) = locomotion_rewards(Kind::Humanoid, &plain, mode, &step(0.1, true), -0.4);
+            let (s1, e1) = locomotion_rewards(Kind::Humanoid, &c, mode, &step(0.1, true), -0.4);
+            assert_eq!(s1, s0);
+            let cost = if mode == 2 { 0.5 * 0.4 } else { 0.0 };
+            assert!((e0 - e1 - cost).abs() < 1e-12, "mode {mode}: {e0} {e1}");
+        }
+        let p = serde_json::json!({ "balance_anchor": -1.0 });
+        assert!(make("humanoid", Some(&p)).is_err());
+        let zero = serde_json::to_value(&plain).unwrap();
+        assert!(zero.get("balance_anchor").is_none(), "{zero}");
+    }
+
+    /// In a real episode the anchored balance reward falls behind the plain
+    /// one by exactly `anchor·Σ|x_t − x_0|`, and experts and demonstrations of
+    /// the plain env serve the anchored one.
+    #[test]
+    fn an_anchored_episode_pays_for_its_offset() {
+        let p = serde_json::json!({ "balance_anchor": 2.0 });
+        let mut a = make("walker2d", Some(&p)).unwrap();
+        let mut b = make("walker2d", None).unwrap();
+        assert!(super::super::same_dynamics(
+            &a.spec().params,
+            &b.spec().params
+        ));
+        let n = a.spec().obs_dim;
+        let (mut oa, mut ob) = (vec![0.0; n], vec![0.0; n]);
+        a.reset(3, Some(2), &mut oa);
+        b.reset(3, Some(2), &mut ob);
+        let x0 = a.gym().sim.data.qpos()[0];
+        let act = vec![0.3f32; a.spec().act_dim];
+        let (mut diff, mut offsets) = (0.0, 0.0);
+        for _ in 0..30 {
+            let ra = a.step(&act, &mut oa);
+            let rb = b.step(&act, &mut ob);
+            assert_eq!(oa, ob);
+            assert_eq!(ra.reward, rb.reward);
+            diff += f64::from(rb.eval_reward - ra.eval_reward);
+            offsets += (a.gym().sim.data.qpos()[0] - x0).abs();
+            if ra.terminated {
+                break;
+            }
+        }
+        assert!(offsets > 1e-3, "the body moved: {offsets}");
+        assert!(
+            (diff - 2.0 * offsets).abs() < 1e-3 * (1.0 + offsets),
+            "{diff} vs {offsets}"
+        );
     }
 
     /// The default is left out of the recorded parameters, so demonstration
