@@ -128,6 +128,14 @@ pub struct LocomotionConfig {
     /// and then left out of the recorded parameters.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub balance_anchor: f64,
+    /// Forward and backward modes only: the speed term of their evaluation
+    /// reward stops growing at `speed_cap` m/s (`g = min(±v_x, cap)`; 0, the
+    /// default, is no cap). For training an expert that runs fast enough and
+    /// does not fall: with the speed paid without bound, a Walker2d SAC expert
+    /// ran at 3.4 m/s and fell in 20-30% of its episodes. Reward-only, left
+    /// out of the recorded parameters at 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub speed_cap: f64,
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -165,6 +173,7 @@ impl LocomotionConfig {
             terminate_when_unhealthy: true,
             shared_reward: SharedReward::Alive,
             balance_anchor: 0.0,
+            speed_cap: 0.0,
         }
     }
 }
@@ -185,9 +194,16 @@ fn locomotion_rewards(
     };
     let base = bonus * f64::from(u8::from(s.healthy)) - s.ctrl_cost - s.contact_cost;
     let v = s.x_velocity;
+    let cap = |speed: f64| {
+        if c.speed_cap > 0.0 {
+            speed.min(c.speed_cap)
+        } else {
+            speed
+        }
+    };
     let g = match mode {
-        0 => v,
-        1 => -v,
+        0 => cap(v),
+        1 => cap(-v),
         _ => -v.abs(),
     };
     let anchor = if mode == 2 {
@@ -296,10 +312,14 @@ impl MultiGoalEnv {
             }
             Task::Locomotion(c) => {
                 let bad = |x: f64| !x.is_finite() || x < 0.0;
-                if c.max_steps < 1 || bad(c.reset_noise) || bad(c.balance_anchor) {
+                if c.max_steps < 1
+                    || bad(c.reset_noise)
+                    || bad(c.balance_anchor)
+                    || bad(c.speed_cap)
+                {
                     return Err(Error::config(
                         "env.params",
-                        "max_steps ≥ 1, reset_noise ≥ 0 and balance_anchor ≥ 0 required",
+                        "max_steps ≥ 1, reset_noise ≥ 0, balance_anchor ≥ 0 and speed_cap ≥ 0 required",
                     ));
                 }
                 (3, c.max_steps, serde_json::to_value(c), gym.obs_dim())
@@ -594,6 +614,44 @@ mod tests {
         assert!(make("humanoid", Some(&p)).is_err());
         let zero = serde_json::to_value(&plain).unwrap();
         assert!(zero.get("balance_anchor").is_none(), "{zero}");
+    }
+
+    /// The cap bounds the forward and backward modes' speed term from above
+    /// only (running the wrong way costs as before) and leaves the balance
+    /// mode and the shared reward alone.
+    #[test]
+    fn the_speed_cap_bounds_the_running_modes_speed_term() {
+        let plain = LocomotionConfig::for_kind(Kind::Walker2d);
+        let c = LocomotionConfig {
+            speed_cap: 2.0,
+            ..plain.clone()
+        };
+        let r = |c: &LocomotionConfig, mode, v| {
+            locomotion_rewards(Kind::Walker2d, c, mode, &step(v, true), 0.0)
+        };
+        // (mode, v_x, how much the cap takes away)
+        for (mode, v, cut) in [
+            (0, 3.0, 1.0),
+            (0, 1.5, 0.0),
+            (0, -3.0, 0.0),
+            (1, -3.5, 1.5),
+            (1, 3.0, 0.0),
+            (2, 3.0, 0.0),
+        ] {
+            let ((s0, e0), (s1, e1)) = (r(&plain, mode, v), r(&c, mode, v));
+            assert_eq!(s1, s0);
+            assert!(
+                (e0 - e1 - cut).abs() < 1e-12,
+                "mode {mode} v {v}: {e0} {e1}"
+            );
+        }
+        let p = serde_json::json!({ "speed_cap": -1.0 });
+        assert!(make("walker2d", Some(&p)).is_err());
+        let p = serde_json::json!({ "speed_cap": 2.5 });
+        let capped = make("walker2d", Some(&p)).unwrap();
+        let zero = serde_json::to_value(&plain).unwrap();
+        assert!(zero.get("speed_cap").is_none(), "{zero}");
+        assert!(super::super::same_dynamics(&capped.spec().params, &zero));
     }
 
     /// In a real episode the anchored balance reward falls behind the plain
