@@ -39,7 +39,7 @@ fn main() -> imitate::Result<()> {
             for e in 0..17 {
                 env.reset(e, Some(j), &mut obs);
                 loop {
-                    expert.act(&obs, j, &mut rng, &mut act);
+                    expert.act(env.as_ref(), &obs, j, &mut rng, &mut act);
                     let r = env.step(&act, &mut obs);
                     let mut x = obs.clone();
                     x.extend_from_slice(&act);

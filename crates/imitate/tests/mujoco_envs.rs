@@ -160,7 +160,7 @@ fn policy_evaluation_reports_survival_speed_and_drift() {
     )
     .unwrap();
     // An untrained policy with the demonstrations' noise falls quickly.
-    let ev = evaluate_policy_noisy(env.as_mut(), &mut p, None, 0, 5, 1, 0.1);
+    let ev = evaluate_policy_noisy(env.as_mut(), &mut p, &Default::default(), 0, 5, 1, 0.1);
     assert!(ev.survival < 1.0 && ev.len < 1000.0, "{ev:?}");
     let (vx, drift) = (ev.mean_vx.unwrap(), ev.x_drift.unwrap());
     assert!(
@@ -177,7 +177,7 @@ fn policy_evaluation_reports_survival_speed_and_drift() {
         &mut imitate::rng::seeded(3),
     )
     .unwrap();
-    let ev2 = evaluate_policy_noisy(e2.as_mut(), &mut p2, None, 0, 2, 1, 0.0);
+    let ev2 = evaluate_policy_noisy(e2.as_mut(), &mut p2, &Default::default(), 0, 2, 1, 0.0);
     assert_eq!(ev2.survival, 1.0);
     assert!(ev2.mean_vx.is_none());
 }

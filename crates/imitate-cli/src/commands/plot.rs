@@ -110,7 +110,7 @@ fn expert_paths(
             let p0 = env.position().unwrap();
             let mut pts = vec![(p0[0] as f64, p0[1] as f64)];
             loop {
-                ex.act(&obs, k, &mut rng, &mut act);
+                ex.act(env.as_ref(), &obs, k, &mut rng, &mut act);
                 let r = env.step(&act, &mut obs);
                 let p = env.position().unwrap();
                 pts.push((p[0] as f64, p[1] as f64));

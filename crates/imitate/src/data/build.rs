@@ -177,7 +177,7 @@ pub fn collect_expert_logged(
         let x0 = ExpertEpisode::start_x(env);
         let mut steps = 0usize;
         loop {
-            expert.act(&obs, mode, &mut rng, &mut act);
+            expert.act(env, &obs, mode, &mut rng, &mut act);
             act.iter_mut().for_each(|a| *a = a.clamp(-1.0, 1.0));
             let r = env.step(&act, &mut next);
             out.push(

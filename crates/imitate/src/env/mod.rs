@@ -83,6 +83,13 @@ pub trait Env: Send {
     fn dt(&self) -> Option<f64> {
         None
     }
+    /// The root's x displacement since the episode began (locomotion
+    /// tasks), which their observation leaves out: the privileged input an
+    /// expert may be given (`ExpertConfig::privileged_x_offset`), never an
+    /// imitator's.
+    fn x_offset(&self) -> Option<f64> {
+        None
+    }
     /// The running episode's full state, for a checkpoint from which a run
     /// continues bit for bit (`None`: this env cannot be checkpointed).
     fn state(&self) -> Option<serde_json::Value> {
@@ -126,6 +133,9 @@ macro_rules! forward_env_queries {
         fn dt(&self) -> Option<f64> {
             self.inner.dt()
         }
+        fn x_offset(&self) -> Option<f64> {
+            self.inner.x_offset()
+        }
         fn take_error(&mut self) -> Option<$crate::Error> {
             self.inner.take_error()
         }
@@ -152,8 +162,10 @@ pub type EnvFactory = Box<dyn Fn() -> Result<Box<dyn Env>>>;
 
 /// A per-mode demonstrator: acts from the observation and the mode it shows.
 pub trait Expert: Send {
-    /// Writes the expert's action for `obs` in `mode` into `action`.
-    fn act(&mut self, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]);
+    /// Writes the expert's action for `obs` in `mode` into `action`. `env`
+    /// is the env it acts in, after the step that gave `obs`: an expert
+    /// trained with privileged inputs reads them there ([`Env::x_offset`]).
+    fn act(&mut self, env: &dyn Env, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]);
 }
 
 /// The envs that need no native library.

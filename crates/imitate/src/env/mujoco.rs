@@ -550,6 +550,13 @@ impl Env for MultiGoalEnv {
         };
         Some([p[0] as f32, p[1] as f32])
     }
+
+    fn x_offset(&self) -> Option<f64> {
+        match &self.task {
+            Task::Locomotion(_) => Some(self.gym.sim.data.qpos()[0] - self.x_start),
+            Task::Reacher(_) | Task::Pusher(_) => None,
+        }
+    }
 }
 
 #[cfg(test)]

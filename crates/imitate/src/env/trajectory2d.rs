@@ -311,7 +311,7 @@ fn wrap_angle(a: f64) -> f64 {
 }
 
 impl Expert for Trajectory2dExpert {
-    fn act(&mut self, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]) {
+    fn act(&mut self, _env: &dyn Env, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]) {
         let s = self.cfg.obs_scale;
         let noise = self.cfg.expert_noise * normal(rng) as f64;
         match self.cfg.variant {
@@ -345,7 +345,7 @@ mod tests {
         env.reset(0, Some(mode), &mut obs);
         let mut total = 0.0;
         loop {
-            ex.act(&obs, mode, &mut rng, &mut act);
+            ex.act(&env, &obs, mode, &mut rng, &mut act);
             let r = env.step(&act, &mut obs);
             total += r.eval_reward as f64;
             if r.done() {

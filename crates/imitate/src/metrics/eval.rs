@@ -275,7 +275,7 @@ pub fn full_length_share(lens: &[f64], max_steps: usize) -> f64 {
 }
 
 /// Chooses an action: `(obs, mode, rng, action)`.
-pub type ActFn<'a> = dyn FnMut(&[f32], usize, &mut crate::rng::Rng, &mut [f32]) + 'a;
+pub type ActFn<'a> = dyn FnMut(&dyn Env, &[f32], usize, &mut crate::rng::Rng, &mut [f32]) + 'a;
 
 /// Per mode, the mean episode return of the mode's evaluation reward when
 /// `act(obs, mode, rng, action)` chooses the actions (an expert, a random
@@ -300,7 +300,7 @@ pub fn mode_returns(
                 &mut obs,
             );
             loop {
-                act(&obs, mode, &mut rng, &mut a);
+                act(env, &obs, mode, &mut rng, &mut a);
                 let r = env.step(&a, &mut obs);
                 if let Some(err) = env.take_error() {
                     return Err(err);
@@ -343,10 +343,15 @@ impl References {
     ) -> Result<Self> {
         let spec = env.spec().clone();
         let mut ex = crate::rl::expert::demonstrator(&spec, experts)?;
-        let expert = mode_returns(env, &mut |o, m, r, a| ex.act(o, m, r, a), episodes, seed)?;
+        let expert = mode_returns(
+            env,
+            &mut |e, o, m, r, a| ex.act(e, o, m, r, a),
+            episodes,
+            seed,
+        )?;
         let random = mode_returns(
             env,
-            &mut |_, _, r, a| {
+            &mut |_, _, _, r, a| {
                 a.iter_mut()
                     .for_each(|x| *x = crate::rng::uniform(r, -1.0, 1.0))
             },
@@ -386,11 +391,16 @@ mod reference_tests {
     fn the_scripted_expert_beats_a_random_policy_on_every_mode() {
         let mut env = crate::env::make("trajectory2d", None).unwrap();
         let mut ex = crate::env::make_expert(env.spec()).unwrap();
-        let expert =
-            mode_returns(env.as_mut(), &mut |o, m, r, a| ex.act(o, m, r, a), 3, 1).unwrap();
+        let expert = mode_returns(
+            env.as_mut(),
+            &mut |e, o, m, r, a| ex.act(e, o, m, r, a),
+            3,
+            1,
+        )
+        .unwrap();
         let random = mode_returns(
             env.as_mut(),
-            &mut |_, _, r, a| {
+            &mut |_, _, _, r, a| {
                 a.iter_mut()
                     .for_each(|x| *x = crate::rng::uniform(r, -1.0, 1.0))
             },

@@ -74,6 +74,12 @@ pub struct ExpertConfig {
     /// through its middle goals, which PPO reaches from scratch and the far
     /// ones not.
     pub init_mode: Option<usize>,
+    /// Give the expert `x − x₀`, the root's offset from where the episode
+    /// began, as one more input beyond the env's observation (a privileged
+    /// input, [`super::privileged`]; the demonstrations it makes record the
+    /// env's own observation). Why: the locomotion observation leaves x
+    /// out, so a balance expert cannot see the drift `balance_anchor` costs.
+    pub privileged_x_offset: bool,
 }
 
 impl ExpertConfig {
@@ -134,6 +140,50 @@ impl Default for ExpertConfig {
             resume_every: 20,
             action_noise: 0.0,
             init_mode: None,
+            privileged_x_offset: false,
+        }
+    }
+}
+
+/// How a stored expert's policy input is made from what the env shows:
+/// the observation, its privileged inputs if it was trained with them, then
+/// the frozen normaliser if it was trained with one.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExpertInput {
+    /// Append [`super::privileged::privileged_inputs`].
+    pub privileged: bool,
+    /// Normalise the whole input (privileged inputs included) by these statistics.
+    pub norm: Option<ObsNormalizer>,
+}
+
+impl ExpertInput {
+    /// The input of an expert trained with `config` and normaliser `norm`.
+    pub fn of(config: &ExpertConfig, norm: Option<ObsNormalizer>) -> Self {
+        ExpertInput {
+            privileged: config.privileged_x_offset,
+            norm,
+        }
+    }
+
+    /// The policy's input width for an env observation of width `obs_dim`.
+    pub fn width(&self, obs_dim: usize) -> usize {
+        obs_dim
+            + if self.privileged {
+                super::privileged::PRIVILEGED_INPUTS
+            } else {
+                0
+            }
+    }
+
+    /// `[obs, privileged inputs of env]`, normalised -> `out`.
+    pub fn build(&self, env: &dyn Env, obs: &[f32], out: &mut Vec<f32>) {
+        out.clear();
+        out.extend_from_slice(obs);
+        if self.privileged {
+            out.extend_from_slice(&super::privileged::privileged_inputs(env));
+        }
+        if let Some(n) = &self.norm {
+            n.apply(out);
         }
     }
 }
@@ -190,17 +240,16 @@ pub struct PolicyEval {
     pub x_drift: Option<f64>,
 }
 
-/// Deterministic evaluation of a policy in `mode` (its inputs normalised by
-/// `norm` if given).
+/// Deterministic evaluation of a policy in `mode` (its inputs made by `input`).
 pub fn evaluate_policy(
     env: &mut dyn Env,
     policy: &mut GaussianPolicy,
-    norm: Option<&ObsNormalizer>,
+    input: &ExpertInput,
     mode: usize,
     episodes: usize,
     seed: u64,
 ) -> PolicyEval {
-    evaluate_policy_noisy(env, policy, norm, mode, episodes, seed, 0.0)
+    evaluate_policy_noisy(env, policy, input, mode, episodes, seed, 0.0)
 }
 
 /// [`evaluate_policy`] acting as the demonstrations do when `noise > 0`:
@@ -209,7 +258,7 @@ pub fn evaluate_policy(
 pub fn evaluate_policy_noisy(
     env: &mut dyn Env,
     policy: &mut GaussianPolicy,
-    norm: Option<&ObsNormalizer>,
+    input: &ExpertInput,
     mode: usize,
     episodes: usize,
     seed: u64,
@@ -219,7 +268,7 @@ pub fn evaluate_policy_noisy(
     let mut obs = vec![0.0; spec.obs_dim];
     let mut next = vec![0.0; spec.obs_dim];
     let (mut u, mut a, mut lp) = (vec![0.0; spec.act_dim], vec![0.0; spec.act_dim], [0.0]);
-    let mut x = vec![0.0; spec.obs_dim];
+    let mut x = Vec::with_capacity(input.width(spec.obs_dim));
     let mut rng = seeded(seed);
     let (mut ret, mut len) = (0.0, 0.0);
     let mut pos = Some([0.0f64; 2]);
@@ -230,10 +279,7 @@ pub fn evaluate_policy_noisy(
         let x0 = ExpertEpisode::start_x(env);
         let mut steps = 0usize;
         let last = loop {
-            x.copy_from_slice(&obs);
-            if let Some(n) = norm {
-                n.apply(&mut x);
-            }
+            input.build(env, &obs, &mut x);
             if noise > 0.0 {
                 // [1, obs] -> [1, act], then the demonstrations' noise
                 let mean = policy.net.forward(&x, 1, &mut cache);
@@ -318,6 +364,16 @@ impl Training<'_> {
         }
     }
 
+    /// An env to learn in: the task's, with the privileged inputs appended
+    /// to its observation if the config asks for them.
+    fn env(&self) -> Result<Box<dyn Env>> {
+        let env = (self.make_env)()?;
+        Ok(match self.config.privileged_x_offset {
+            true => Box::new(super::privileged::PrivilegedEnv::new(env)?),
+            false => env,
+        })
+    }
+
     /// Checks the settings, makes the folder, and gives the seconds trained
     /// before this run (from the resume point) and where the points go.
     fn start(&self) -> Result<(f64, PathBuf)> {
@@ -349,12 +405,13 @@ impl Training<'_> {
         norm: Option<ObsNormalizer>,
         store: TensorStore,
     ) -> Result<ExpertRecord> {
+        // The task's own env, the expert's input made as it will be where it acts.
         let mut eval_env = (self.make_env)()?;
         let c = self.config;
         let ev = evaluate_policy(
             eval_env.as_mut(),
             policy,
-            norm.as_ref(),
+            &ExpertInput::of(c, norm.clone()),
             self.mode,
             c.eval_episodes,
             child_seed(self.seed, 77),
@@ -410,7 +467,7 @@ fn train_sac_expert(
         run.stamp(&mut st, seconds0 + t.elapsed().as_secs_f64());
         st.save(&point)
     };
-    let mut env = noisy((run.make_env)()?, config.action_noise);
+    let mut env = noisy(run.env()?, config.action_noise);
     let max_steps = env.spec().max_steps.max(1) as f64;
     let mut recent = Vec::new();
     let sac = super::sac::train_sac(
@@ -542,8 +599,8 @@ fn train_ppo_expert(
 ) -> Result<ExpertRecord> {
     let t = Instant::now();
     let (seconds0, point) = run.start()?;
-    let (config, make_env) = (run.config, run.make_env);
-    let spec = make_env()?.spec().clone();
+    let config = run.config;
+    let spec = run.env()?.spec().clone();
     let obs_dim = spec.obs_dim;
     let norm = config
         .normalize_obs
@@ -576,7 +633,7 @@ fn train_ppo_expert(
         None => Vec::new(),
     };
     let learning_env = || -> Result<Box<dyn Env>> {
-        let env = noisy(make_env()?, config.action_noise);
+        let env = noisy(run.env()?, config.action_noise);
         Ok(match &norm {
             Some(n) => Box::new(NormalizedEnv::new(env, n.clone(), true)),
             None => env,
@@ -676,6 +733,9 @@ fn warm_start(
     if rec.config.algo != ExpertAlgo::Ppo {
         return refuse("trained by SAC; a warm start takes a PPO expert");
     }
+    if rec.config.privileged_x_offset != config.privileged_x_offset {
+        return refuse("its privileged input (privileged_x_offset) differs from this training's");
+    }
     if rec.obs_norm.is_some() != config.normalize_obs {
         return refuse(
             "its observation normalisation (normalize_obs) differs from this training's",
@@ -720,15 +780,9 @@ pub fn evaluate_stored(
     noise: f32,
 ) -> Result<PolicyEval> {
     let spec = env.spec().clone();
-    let (mut p, norm) = load_policy(dir, &spec, mode)?;
+    let (mut p, input) = load_policy(dir, &spec, mode)?;
     Ok(evaluate_policy_noisy(
-        env,
-        &mut p,
-        norm.as_ref(),
-        mode,
-        episodes,
-        seed,
-        noise,
+        env, &mut p, &input, mode, episodes, seed, noise,
     ))
 }
 
@@ -757,18 +811,16 @@ pub fn evaluate_latest(
     noises: &[f32],
 ) -> Result<(Vec<PolicyEval>, Evaluated)> {
     let spec = env.spec().clone();
-    let (mut p, norm, which) = if resume_path(dir, mode).exists() {
-        let (p, norm, env_steps) = load_resume_policy(dir, &spec, mode)?;
-        (p, norm, Evaluated::ResumePoint { env_steps })
+    let (mut p, input, which) = if resume_path(dir, mode).exists() {
+        let (p, input, env_steps) = load_resume_policy(dir, &spec, mode)?;
+        (p, input, Evaluated::ResumePoint { env_steps })
     } else {
-        let (p, norm) = load_policy(dir, &spec, mode)?;
-        (p, norm, Evaluated::Finished)
+        let (p, input) = load_policy(dir, &spec, mode)?;
+        (p, input, Evaluated::Finished)
     };
     let evals = noises
         .iter()
-        .map(|&noise| {
-            evaluate_policy_noisy(env, &mut p, norm.as_ref(), mode, episodes, seed, noise)
-        })
+        .map(|&noise| evaluate_policy_noisy(env, &mut p, &input, mode, episodes, seed, noise))
         .collect();
     Ok((evals, which))
 }
@@ -780,20 +832,24 @@ fn load_resume_policy(
     dir: &Path,
     spec: &EnvSpec,
     mode: usize,
-) -> Result<(GaussianPolicy, Option<ObsNormalizer>, u64)> {
+) -> Result<(GaussianPolicy, ExpertInput, u64)> {
     let st = TensorStore::load(&resume_path(dir, mode))?;
     let config: ExpertConfig = st.get_json("expert.config")?;
     let mut rng = seeded(0);
+    let width = ExpertInput::of(&config, None).width(spec.obs_dim);
     match config.algo {
         ExpertAlgo::Sac => {
-            let mut sac =
-                super::sac::Sac::new(spec.obs_dim, spec.act_dim, config.sac.clone(), &mut rng)?;
+            let mut sac = super::sac::Sac::new(width, spec.act_dim, config.sac.clone(), &mut rng)?;
             sac.load_from(&st)?;
             let (p, _) = sac.to_policy(&mut rng)?;
-            Ok((p, None, st.get_json("sac.env_steps")?))
+            Ok((
+                p,
+                ExpertInput::of(&config, None),
+                st.get_json("sac.env_steps")?,
+            ))
         }
         ExpertAlgo::Ppo => {
-            let mut ppo = Ppo::new(config.ppo.clone(), spec.obs_dim, spec.act_dim, &mut rng)?;
+            let mut ppo = Ppo::new(config.ppo.clone(), width, spec.act_dim, &mut rng)?;
             ppo.load_from(&st)?;
             let norm = match config.normalize_obs {
                 true => Some(st.get_json("expert.obs_norm")?),
@@ -802,7 +858,7 @@ fn load_resume_policy(
             let iterations: u64 = st.get_json("resume.iterations")?;
             Ok((
                 ppo.policy,
-                norm,
+                ExpertInput::of(&config, norm),
                 iterations * config.ppo.batch_size() as u64,
             ))
         }
@@ -810,28 +866,26 @@ fn load_resume_policy(
 }
 
 /// Loads the policy of `DIR/mode-K.*`, checking that it was made for `spec`.
-fn load_policy(
-    dir: &Path,
-    spec: &EnvSpec,
-    mode: usize,
-) -> Result<(GaussianPolicy, Option<ObsNormalizer>)> {
+fn load_policy(dir: &Path, spec: &EnvSpec, mode: usize) -> Result<(GaussianPolicy, ExpertInput)> {
     let (rec, weights, path) = read_checked(dir, spec, mode)?;
-    let mut p = GaussianPolicy::new(spec.obs_dim, spec.act_dim, &rec.policy, &mut seeded(0))?;
+    let input = ExpertInput::of(&rec.config, rec.obs_norm);
+    let width = input.width(spec.obs_dim);
+    let mut p = GaussianPolicy::new(width, spec.act_dim, &rec.policy, &mut seeded(0))?;
     p.load_from(&TensorStore::load(&weights)?)?;
-    if let Some(n) = &rec.obs_norm {
-        if n.mean.len() != spec.obs_dim || n.var.len() != spec.obs_dim {
+    if let Some(n) = &input.norm {
+        if n.mean.len() != width || n.var.len() != width {
             return Err(Error::format(
                 &path,
                 "observation normaliser of the wrong width",
             ));
         }
     }
-    Ok((p, rec.obs_norm))
+    Ok((p, input))
 }
 
 /// The stored experts of every mode of an env, acting with exploration noise.
 pub struct PolicyExpert {
-    policies: Vec<(GaussianPolicy, Option<ObsNormalizer>)>,
+    policies: Vec<(GaussianPolicy, ExpertInput)>,
     input: Vec<f32>,
     /// Standard deviation of the Gaussian noise added to `tanh(mean)`.
     pub noise_std: f32,
@@ -855,14 +909,10 @@ impl PolicyExpert {
 }
 
 impl Expert for PolicyExpert {
-    fn act(&mut self, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]) {
-        let (p, norm) = &self.policies[mode];
-        self.input.clear();
-        self.input.extend_from_slice(obs);
-        if let Some(n) = norm {
-            n.apply(&mut self.input);
-        }
-        // [1, obs] -> [1, act]
+    fn act(&mut self, env: &dyn Env, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]) {
+        let (p, input) = &self.policies[mode];
+        input.build(env, obs, &mut self.input);
+        // [1, input] -> [1, act]
         let mean = p.net.forward(&self.input, 1, &mut self.cache);
         for (a, m) in action.iter_mut().zip(mean) {
             *a = demo_noise(crate::nn::fast_tanh(*m), self.noise_std, rng);
@@ -945,8 +995,9 @@ mod tests {
         let mut ex = PolicyExpert::load(dir.path(), &spec, 0.0).unwrap();
         let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
         let obs = [0.1; 10];
-        ex.act(&obs, 1, &mut seeded(0), &mut a);
-        ex.act(&obs, 1, &mut seeded(9), &mut b);
+        let env = make("trajectory2d", None).unwrap();
+        ex.act(env.as_ref(), &obs, 1, &mut seeded(0), &mut a);
+        ex.act(env.as_ref(), &obs, 1, &mut seeded(9), &mut b);
         assert_eq!(a, b);
         // Other env parameters: refused.
         let other = make("trajectory2d", Some(&serde_json::json!({"max_steps": 61}))).unwrap();
@@ -1049,5 +1100,51 @@ mod tests {
             ev.ret, rec.eval_return,
             "same normalised inputs, same deterministic return"
         );
+    }
+
+    /// An expert trained with the privileged `x − x₀` records the task's
+    /// own env (17 observations), takes 18 inputs (normalised together),
+    /// replays its evaluation from the plain env, and makes demonstrations
+    /// of the plain observation; a warm start without it is refused.
+    #[cfg(feature = "mujoco")]
+    #[test]
+    fn a_privileged_expert_acts_in_the_plain_env() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = ExpertConfig::default();
+        cfg.ppo.n_envs = 2;
+        cfg.ppo.n_steps = 50;
+        cfg.ppo.minibatches = 4;
+        cfg.total_env_steps = 200;
+        cfg.eval_episodes = 1;
+        cfg.normalize_obs = true;
+        cfg.privileged_x_offset = true;
+        let mk = || make("walker2d", None);
+        let rec = train_expert(&mk, 2, &cfg, 3, dir.path(), false, &mut |_| {}).unwrap();
+        assert_eq!(rec.env.obs_dim, 17);
+        assert_eq!(rec.obs_norm.as_ref().unwrap().mean.len(), 18);
+        let mut env = mk().unwrap();
+        let ev = evaluate_stored(dir.path(), env.as_mut(), 2, 1, child_seed(3, 77), 0.0).unwrap();
+        assert_eq!(
+            ev.ret, rec.eval_return,
+            "the same inputs, made where it acts"
+        );
+        let (_, input) = load_policy(dir.path(), env.spec(), 2).unwrap();
+        assert!(input.privileged);
+        // Demonstrations: the expert of mode 2 acting in the plain env.
+        let spec = env.spec().clone();
+        let mut ex = PolicyExpert {
+            policies: vec![load_policy(dir.path(), &spec, 2).unwrap(); 3],
+            input: Vec::new(),
+            noise_std: 0.1,
+            cache: MlpCache::default(),
+        };
+        let t = crate::data::build::collect_expert(env.as_mut(), &mut ex, 2, 30, 5, 0);
+        assert_eq!((t.len(), t.obs_dim), (30, 17));
+        // A warm start from a privileged expert into a plain training: refused.
+        let mut plain = cfg.clone();
+        plain.privileged_x_offset = false;
+        plain.init_mode = Some(2);
+        let err = train_expert(&mk, 0, &plain, 3, dir.path(), false, &mut |_| {}).unwrap_err();
+        assert!(err.to_string().contains("privileged_x_offset"), "{err}");
     }
 }

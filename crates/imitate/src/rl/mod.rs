@@ -7,6 +7,7 @@ pub mod latent;
 pub mod normalize;
 pub mod policy;
 pub mod ppo;
+pub mod privileged;
 pub mod replay;
 pub mod rollout;
 pub mod sac;
