@@ -116,11 +116,17 @@ pub trait Env: Send {
 /// passes through unchanged: the spec, the running episode's queries and the
 /// error channel, so no wrapper can forget one (a lost `take_error` would
 /// hide a Python env's exception).
+///
+/// `forward_env_queries!(except_spec)`: all of them but the spec, for a
+/// wrapper that changes it.
 macro_rules! forward_env_queries {
     () => {
         fn spec(&self) -> &$crate::env::EnvSpec {
             self.inner.spec()
         }
+        $crate::env::forward_env_queries!(except_spec);
+    };
+    (except_spec) => {
         fn mode(&self) -> usize {
             self.inner.mode()
         }

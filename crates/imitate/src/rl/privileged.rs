@@ -77,24 +77,7 @@ impl Env for PrivilegedEnv {
         self.write(obs);
         r
     }
-    fn mode(&self) -> usize {
-        self.inner.mode()
-    }
-    fn position(&self) -> Option<[f32; 2]> {
-        self.inner.position()
-    }
-    fn goal_distance(&self) -> Option<f64> {
-        self.inner.goal_distance()
-    }
-    fn dt(&self) -> Option<f64> {
-        self.inner.dt()
-    }
-    fn x_offset(&self) -> Option<f64> {
-        self.inner.x_offset()
-    }
-    fn take_error(&mut self) -> Option<Error> {
-        self.inner.take_error()
-    }
+    crate::env::forward_env_queries!(except_spec);
     fn state(&self) -> Option<serde_json::Value> {
         self.inner.state()
     }
