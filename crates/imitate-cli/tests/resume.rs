@@ -370,12 +370,30 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
     let rec = imitate::rl::expert::read_record(&d.join("now"), 2).unwrap();
     assert_eq!(rec.config.total_env_steps as u64, steps);
     assert!(rec.eval_length > 0.0 && !d.join("now/mode-2.resume.safetensors").exists());
-    // Resumed on one thread (it started on the default two: results do not
-    // depend on it), with a longer refill of the lost replay buffer and a
-    // longer budget.
+    // As if the training had started with bf16 products (on a CPU with
+    // them): where this CPU lacks them it is refused naming the key, and
+    // `sac.matmul="f32"` continues it either way.
+    let mut st = imitate::nn::io::TensorStore::load(&point).unwrap();
+    let mut stored: serde_json::Value = st.get_json("expert.config").unwrap();
+    stored["sac"]["matmul"] = "bf16".into();
+    st.put_json("expert.config", stored);
+    st.save(&point).unwrap();
+    if !imitate::nn::linalg::Precision::Bf16.available() {
+        let (ok, log) = resume(&["--env-steps", "7000"]);
+        assert!(
+            !ok && log.contains("sac.matmul") && log.contains("\"bf16\" needs"),
+            "{log}"
+        );
+        assert!(point.exists(), "the refusal removed the resume point");
+    }
+    // Resumed at f32, on one thread (it started on the default two: results
+    // do not depend on it), with a longer refill of the lost replay buffer
+    // and a longer budget.
     let (ok, log) = resume(&[
         "--threads",
         "1",
+        "--set",
+        "sac.matmul=\"f32\"",
         "--set",
         "sac.refill_steps=400",
         "--env-steps",
@@ -387,6 +405,7 @@ fn a_killed_sac_expert_training_continues_from_its_resume_point() {
     assert_eq!(rec.config.algo, imitate::rl::expert::ExpertAlgo::Sac);
     assert_eq!(rec.config.sac.threads, 1);
     assert_eq!(rec.config.sac.refill_steps, 400);
+    assert_eq!(rec.config.sac.matmul, imitate::nn::linalg::Precision::F32);
     assert_eq!(rec.config.total_env_steps, 7000);
     assert!(rec.eval_length > 0.0 && rec.train_seconds > 0.0);
 }

@@ -222,21 +222,16 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
 #[test]
 fn every_committed_spec_parses_and_expands() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments");
-    let bf16 = imitate::nn::linalg::Precision::Bf16.available();
     let mut n = 0;
     for e in std::fs::read_dir(&root).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
-            match imitate::sweep::SweepSpec::load(&p) {
-                Ok(spec) => {
-                    assert!(!spec.cells(std::path::Path::new("x")).is_empty());
-                    n += 1;
-                }
-                // A spec with bf16 cells is refused, saying why, on a machine
-                // without bf16 products (an AMD Zen 3, say); nothing else is.
-                Err(e) if !bf16 && e.to_string().contains("\"bf16\" needs") => {}
-                Err(e) => panic!("{}: {e}", p.display()),
-            }
+            // On every machine: a spec's bf16 cells are refused when they
+            // run where the CPU lacks bf16, not when the spec is read.
+            let spec = imitate::sweep::SweepSpec::load(&p)
+                .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert!(!spec.cells(std::path::Path::new("x")).is_empty());
+            n += 1;
         }
     }
     assert!(n >= 1);

@@ -43,7 +43,8 @@ pub struct Args {
     /// (OUT/mode-K.resume.safetensors, written every `resume_every`
     /// iterations), with the settings and seed it started with.
     /// Only the settings that shape how it restarts may change then
-    /// (`--set sac.refill_steps=N`, `--set sac.keep_replay=true`, `--threads`),
+    /// (`--set sac.refill_steps=N`, `--set sac.keep_replay=true`, `--threads`,
+    /// `--set sac.matmul="f32"` to continue a bf16 training where the CPU lacks bf16),
     /// and the budget: `--env-steps N` continues the same training to N
     /// (N = the point's own steps ends it there, with the point's policy).
     #[arg(long, conflicts_with_all = ["seed", "force", "eval_only", "algo"])]

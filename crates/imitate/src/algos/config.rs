@@ -385,12 +385,14 @@ impl TrainConfig {
     }
 
     /// Checks every section, the method's settings included, and the
-    /// settings that only make sense together.
+    /// settings that only make sense together. Not whether this CPU has
+    /// `matmul`'s precision: a run refuses that when it starts, so a
+    /// config or sweep spec asking for bf16 still loads, its f32 cells
+    /// still train and its runs still evaluate on a machine without it.
     pub fn validate(&self) -> Result<()> {
         at_least("total_env_steps", self.total_env_steps, 1)?;
         at_least("threads", self.threads, 1)?;
         at_least("env_threads", self.env_threads, 1)?;
-        self.matmul.check()?;
         positive("bc_lr", self.bc_lr as f64)?;
         self.ppo.validate()?;
         self.eval.validate()?;

@@ -535,9 +535,13 @@ pub fn replay_path(dir: &Path, mode: usize) -> PathBuf {
 /// file), and the budget: neither PPO nor SAC looks at it before the end,
 /// so a longer one continues the same training (SAC's buffer holds
 /// min(`sac.buffer`, budget) rows, so below `sac.buffer` it grows, and a
-/// kept buffer file of the old size is refused).
-pub const RESUME_SETTINGS: [&str; 4] = [
+/// kept buffer file of the old size is refused). And SAC's product
+/// precision, so that a training started with bf16 products continues on a
+/// machine without them (at f32: the same weights, products rounded
+/// differently from then on).
+pub const RESUME_SETTINGS: [&str; 5] = [
     "sac.threads",
+    "sac.matmul",
     "sac.refill_steps",
     "sac.keep_replay",
     "total_env_steps",

@@ -111,7 +111,9 @@ impl Default for SacConfig {
 }
 
 impl SacConfig {
-    /// Checks ranges.
+    /// Checks ranges (not whether this CPU has `matmul`'s precision: the
+    /// training refuses that when it starts, so a bf16 expert's record and
+    /// resume point still load on a machine without bf16).
     pub fn validate(&self) -> Result<()> {
         crate::error::widths("sac.hidden", &self.hidden)?;
         crate::error::positive("sac.lr", self.lr as f64)?;
@@ -120,7 +122,6 @@ impl SacConfig {
         crate::error::within("sac.gamma", self.gamma as f64, 0.0, 1.0)?;
         crate::error::within("sac.tau", self.tau as f64, 0.0, 1.0)?;
         crate::error::at_least("sac.buffer", self.buffer, self.batch)?;
-        self.matmul.check_key("sac.matmul")?;
         crate::error::positive("sac.init_alpha", self.init_alpha as f64)
     }
 }
