@@ -742,8 +742,8 @@ fn bf16_products_learn_what_f32_products_learn() {
     let run = |matmul: Precision, seed: u64, clf: &mut BehaviourClassifier| {
         let mut c = tiny("ess-infogail", seed);
         // A step well below a bf16 step at 1.0 (0.008), where rounded
-        // operands would bias the finite difference. (Set before `matmul`:
-        // `set` validates the whole config, which refuses bf16 without AMX.)
+        // operands would bias the finite difference. (The CPU's bf16 is
+        // checked when the run starts, not by `set`.)
         c.set("method.disc.gp_sigma", 1e-3).unwrap();
         c.matmul = matmul;
         let mut losses = Vec::new();
