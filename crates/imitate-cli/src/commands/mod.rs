@@ -53,8 +53,15 @@ pub fn report_classifier(c: &imitate::metrics::BehaviourClassifier, secs: f64, u
 /// an evaluation, rounded, for messages.
 pub fn per_mode(e: &imitate::metrics::EvalResult) -> String {
     let r = |v: &[f64], d: f64| v.iter().map(|x| (x * d).round() / d).collect::<Vec<_>>();
+    let goal = match e.goal_distance_per_mode.is_empty() {
+        true => String::new(),
+        false => format!(
+            ", final goal distance {:?}",
+            r(&e.goal_distance_per_mode, 1000.0)
+        ),
+    };
     format!(
-        "per mode: task reward {:?}, episode length {:?}, full-length episodes {:?}",
+        "per mode: task reward {:?}, episode length {:?}, full-length episodes {:?}{goal}",
         r(&e.task_reward_per_mode, 100.0),
         r(&e.episode_len_per_mode, 10.0),
         r(&e.survival_per_mode, 100.0)

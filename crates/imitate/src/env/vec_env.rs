@@ -18,6 +18,8 @@ pub struct VecEnv {
     results: Vec<StepResult>,
     /// Position (see [`Env::position`]) after the last step, before any reset; NaN if none.
     final_pos: Vec<[f32; 2]>,
+    /// Goal distance (see [`Env::goal_distance`]) after the last step, before any reset; NaN if none.
+    final_goal: Vec<f32>,
     /// Mode forced at each env's next reset (`None`: drawn from the seed).
     pub reset_modes: Vec<Option<usize>>,
     seed: u64,
@@ -37,6 +39,7 @@ impl VecEnv {
             final_obs: vec![0.0; n * spec.obs_dim],
             results: vec![StepResult::default(); n],
             final_pos: vec![[f32::NAN; 2]; n],
+            final_goal: vec![f32::NAN; n],
             reset_modes: vec![None; n],
             episodes: vec![0; n],
             envs,
@@ -69,6 +72,11 @@ impl VecEnv {
     /// Positions after the last step, before auto-resets `[n]`.
     pub fn final_positions(&self) -> &[[f32; 2]] {
         &self.final_pos
+    }
+    /// Goal distances after the last step, before auto-resets `[n]` (NaN
+    /// for envs without a goal).
+    pub fn final_goal_distances(&self) -> &[f32] {
+        &self.final_goal
     }
     /// The env at `i` (for its mode or position).
     pub fn env(&self, i: usize) -> &dyn Env {
@@ -156,6 +164,7 @@ impl VecEnv {
                     obs: &mut [f32],
                     fin: &mut [f32],
                     fpos: &mut [[f32; 2]],
+                    fgoal: &mut [f32],
                     res: &mut [StepResult],
                     eps: &mut [u64],
                     modes: &[Option<usize>]| {
@@ -164,6 +173,7 @@ impl VecEnv {
                 let r = envs[j].step(&actions[(base + j) * a..(base + j + 1) * a], o);
                 fin[j * d..(j + 1) * d].copy_from_slice(o);
                 fpos[j] = envs[j].position().unwrap_or([f32::NAN; 2]);
+                fgoal[j] = envs[j].goal_distance().map_or(f32::NAN, |x| x as f32);
                 if r.done() {
                     let s = Self::next_seed(seed, base + j, &mut eps[j]);
                     envs[j].reset(s, modes[j], o);
@@ -178,6 +188,7 @@ impl VecEnv {
                 &mut self.obs,
                 &mut self.final_obs,
                 &mut self.final_pos,
+                &mut self.final_goal,
                 &mut self.results,
                 &mut self.episodes,
                 &self.reset_modes,
@@ -190,13 +201,14 @@ impl VecEnv {
                     .zip(self.obs.chunks_mut(chunk * d))
                     .zip(self.final_obs.chunks_mut(chunk * d))
                     .zip(self.final_pos.chunks_mut(chunk))
+                    .zip(self.final_goal.chunks_mut(chunk))
                     .zip(self.results.chunks_mut(chunk))
                     .zip(self.episodes.chunks_mut(chunk))
                     .zip(self.reset_modes.chunks(chunk))
                     .enumerate();
-                for (ci, ((((((e, o), f), fp), r), ep), m)) in parts {
+                for (ci, (((((((e, o), f), fp), fg), r), ep), m)) in parts {
                     let work = &work;
-                    s.spawn(move || work(ci * chunk, e, o, f, fp, r, ep, m));
+                    s.spawn(move || work(ci * chunk, e, o, f, fp, fg, r, ep, m));
                 }
             });
         }
@@ -239,5 +251,67 @@ mod tests {
         // after the reset the observation is the start again, the final one is kept
         assert!(a.obs().iter().all(|&x| x == 0.0));
         assert!(a.final_obs().iter().any(|&x| x != 0.0));
+    }
+
+    /// The 2D task with a goal: its distance from the origin.
+    struct FromOrigin(Trajectory2d);
+
+    impl Env for FromOrigin {
+        fn spec(&self) -> &EnvSpec {
+            self.0.spec()
+        }
+        fn reset(&mut self, seed: u64, mode: Option<usize>, obs: &mut [f32]) -> usize {
+            self.0.reset(seed, mode, obs)
+        }
+        fn step(&mut self, action: &[f32], obs: &mut [f32]) -> StepResult {
+            self.0.step(action, obs)
+        }
+        fn mode(&self) -> usize {
+            self.0.mode()
+        }
+        fn position(&self) -> Option<[f32; 2]> {
+            self.0.position()
+        }
+        fn goal_distance(&self) -> Option<f64> {
+            self.position().map(|p| f64::from(p[0].hypot(p[1])))
+        }
+    }
+
+    /// A finished episode's goal distance is the env's before the reset (the
+    /// rollout's episode records carry it); envs without a goal give NaN.
+    #[test]
+    fn the_final_goal_distance_is_taken_before_the_reset() {
+        let envs = (0..3)
+            .map(|_| {
+                let e = Trajectory2d::new(Trajectory2dConfig::default()).unwrap();
+                Box::new(FromOrigin(e)) as Box<dyn Env>
+            })
+            .collect();
+        let mut v = VecEnv::new(envs, 7);
+        v.reset_all().unwrap();
+        let act = [0.3f32, -0.2, 0.1, 0.2, -0.3, 0.0];
+        let mut ended = 0;
+        for _ in 0..60 {
+            let done: Vec<bool> = v.step(&act).unwrap().iter().map(|r| r.done()).collect();
+            for (i, d) in done.into_iter().enumerate() {
+                let p = v.final_positions()[i];
+                assert_eq!(v.final_goal_distances()[i], p[0].hypot(p[1]));
+                if d {
+                    ended += 1;
+                    // the reset put the agent back at the origin, the distance is the old one
+                    assert!(
+                        v.final_goal_distances()[i] > 0.5,
+                        "{:?}",
+                        v.final_goal_distances()
+                    );
+                    assert_eq!(v.env(i).goal_distance(), Some(0.0));
+                }
+            }
+        }
+        assert_eq!(ended, 3);
+        let mut plain = make(2);
+        plain.reset_all().unwrap();
+        plain.step(&[0.0; 4]).unwrap();
+        assert!(plain.final_goal_distances().iter().all(|x| x.is_nan()));
     }
 }

@@ -85,6 +85,13 @@ pub struct EvalResult {
     /// limit (`max_steps`) instead of ending in a terminal state (a fall).
     #[serde(default)]
     pub survival_per_mode: Vec<f64>,
+    /// Per-mode mean goal distance at the end of the finished episodes
+    /// (Reacher: fingertip to target, Pusher: object to goal; empty for envs
+    /// without a goal). On Pusher a code can move its arm like its expert,
+    /// and so be classified right and score most of the task reward, while
+    /// the object stays where it was; this shows it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub goal_distance_per_mode: Vec<f64>,
     /// `counts[j][y]`: steps of code `j` classified as mode `y`.
     pub counts: Vec<Vec<f64>>,
 }
@@ -197,6 +204,7 @@ pub fn evaluate(
     let mut per_repeat = Vec::new();
     let mut returns = vec![Vec::new(); k];
     let mut lengths: Vec<Vec<f64>> = vec![Vec::new(); k];
+    let mut goal: Vec<Vec<f64>> = vec![Vec::new(); k];
     for rep in 0..cfg.repeats.max(1) {
         let mut rep_counts = vec![vec![0.0; classifier.num_modes()]; k];
         for j in 0..k {
@@ -225,6 +233,11 @@ pub fn evaluate(
             }
             returns[j].extend(ro.episodes.iter().map(|e| e.eval_return as f64));
             lengths[j].extend(ro.episodes.iter().map(|e| e.len as f64));
+            goal[j].extend((ro.episodes.iter()).filter_map(|e| {
+                e.goal_distance
+                    .is_finite()
+                    .then_some(f64::from(e.goal_distance))
+            }));
             if rep == 0 {
                 if let Some(kp) = keep.as_deref_mut() {
                     kp.per_code.push(ro);
@@ -246,6 +259,10 @@ pub fn evaluate(
         .map(|l| full_length_share(l, spec.max_steps))
         .collect();
     let per_mode: Vec<f64> = returns.iter().map(mean_or_nan).collect();
+    let goal_distance_per_mode = match goal.iter().all(Vec::is_empty) {
+        true => Vec::new(),
+        false => goal.iter().map(mean_or_nan).collect(),
+    };
     let mean = |f: fn(&[Vec<f64>]) -> f64| {
         per_repeat.iter().map(|c| f(c)).sum::<f64>() / per_repeat.len() as f64
     };
@@ -260,6 +277,7 @@ pub fn evaluate(
         task_reward_per_mode: per_mode,
         episode_len_per_mode,
         survival_per_mode,
+        goal_distance_per_mode,
         counts,
     })
 }

@@ -48,6 +48,9 @@ pub struct EpisodeStats {
     pub len: usize,
     /// The env's true mode.
     pub mode: usize,
+    /// The env's goal distance at the episode's end (Reacher: fingertip to
+    /// target, Pusher: object to goal); NaN for envs without a goal.
+    pub goal_distance: f32,
 }
 
 /// A rollout buffer with everything PPO and a discriminator need.
@@ -285,6 +288,7 @@ impl Rollout {
             self.actions[base * a..(base + n) * a].copy_from_slice(&self.scratch_a);
             self.logp[base..base + n].copy_from_slice(&self.scratch_lp);
             let results = venv.step(&self.scratch_a)?;
+            let first_new = self.episodes.len();
             for (i, r) in results.iter().enumerate() {
                 let row = base + i;
                 self.env_reward[row] = r.reward;
@@ -301,9 +305,15 @@ impl Rollout {
                         eval_return: run.1,
                         len: run.2,
                         mode: self.modes[row],
+                        goal_distance: f32::NAN,
                     });
                     *run = (0.0, 0.0, 0);
                 }
+            }
+            // The episodes of this step were pushed in env order.
+            let ended = (0..n).filter(|&i| self.episode_end[base + i]);
+            for (e, i) in self.episodes[first_new..].iter_mut().zip(ended) {
+                e.goal_distance = venv.final_goal_distances()[i];
             }
             for (i, p) in venv.final_positions().iter().enumerate() {
                 self.positions[(base + i) * 2..(base + i) * 2 + 2].copy_from_slice(p);
