@@ -88,7 +88,7 @@ pub struct EvalResult {
     /// Per-mode mean goal distance at the end of the finished episodes
     /// (Reacher: fingertip to target, Pusher: object to goal; empty for envs
     /// without a goal). On Pusher a code can move its arm like its expert,
-    /// and so be classified right and score most of the task reward, while
+    /// and so be classified right and keep part of the task reward, while
     /// the object stays where it was; this shows it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub goal_distance_per_mode: Vec<f64>,
