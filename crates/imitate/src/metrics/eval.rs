@@ -87,9 +87,9 @@ pub struct EvalResult {
     pub survival_per_mode: Vec<f64>,
     /// Per-mode mean goal distance at the end of the finished episodes
     /// (Reacher: fingertip to target, Pusher: object to goal; empty for envs
-    /// without a goal). On Pusher a code can move its arm like its expert,
-    /// and so be classified right and keep part of the task reward, while
-    /// the object stays where it was; this shows it.
+    /// without a goal). On Pusher a code can be classified as its goal's and
+    /// keep part of the task reward while the object stays where it was;
+    /// this shows it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub goal_distance_per_mode: Vec<f64>,
     /// `counts[j][y]`: steps of code `j` classified as mode `y`.
