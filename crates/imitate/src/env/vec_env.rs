@@ -73,6 +73,10 @@ impl VecEnv {
     pub fn final_positions(&self) -> &[[f32; 2]] {
         &self.final_pos
     }
+    /// The results of the last step `[n]` (what [`VecEnv::step`] returned).
+    pub fn results(&self) -> &[StepResult] {
+        &self.results
+    }
     /// Goal distances after the last step, before auto-resets `[n]` (NaN
     /// for envs without a goal).
     pub fn final_goal_distances(&self) -> &[f32] {

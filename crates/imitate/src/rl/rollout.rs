@@ -287,9 +287,9 @@ impl Rollout {
             self.u[base * a..(base + n) * a].copy_from_slice(&self.scratch_u);
             self.actions[base * a..(base + n) * a].copy_from_slice(&self.scratch_a);
             self.logp[base..base + n].copy_from_slice(&self.scratch_lp);
-            let results = venv.step(&self.scratch_a)?;
-            let first_new = self.episodes.len();
-            for (i, r) in results.iter().enumerate() {
+            venv.step(&self.scratch_a)?;
+            let goal = venv.final_goal_distances();
+            for (i, r) in venv.results().iter().enumerate() {
                 let row = base + i;
                 self.env_reward[row] = r.reward;
                 self.eval_reward[row] = r.eval_reward;
@@ -305,15 +305,10 @@ impl Rollout {
                         eval_return: run.1,
                         len: run.2,
                         mode: self.modes[row],
-                        goal_distance: f32::NAN,
+                        goal_distance: goal[i],
                     });
                     *run = (0.0, 0.0, 0);
                 }
-            }
-            // The episodes of this step were pushed in env order.
-            let ended = (0..n).filter(|&i| self.episode_end[base + i]);
-            for (e, i) in self.episodes[first_new..].iter_mut().zip(ended) {
-                e.goal_distance = venv.final_goal_distances()[i];
             }
             for (i, p) in venv.final_positions().iter().enumerate() {
                 self.positions[(base + i) * 2..(base + i) * 2 + 2].copy_from_slice(p);
