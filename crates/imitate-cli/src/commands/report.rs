@@ -635,7 +635,10 @@ mod tests {
         let c = cell(&t.path().join("c"), with(Vec::new()));
         assert!(!has_goal([&c]).unwrap());
         let row = paper_row("gail", &[&c], None, None, false).unwrap();
-        assert_eq!(pipes(&row), pipes(&table_head("method | seeds | NMI | ENT", false)));
+        assert_eq!(
+            pipes(&row),
+            pipes(&table_head("method | seeds | NMI | ENT", false))
+        );
         assert!(!row.contains('['), "{row}");
     }
 }
