@@ -159,6 +159,18 @@ fn has_goal<'a>(cells: impl IntoIterator<Item = &'a Cell>) -> Result<bool> {
         .any(|e| !e.goal_distance_per_mode.is_empty()))
 }
 
+/// A row's [`GOAL_TAIL`] cell (` [seed means per mode] |`); empty where the
+/// table has no such column.
+fn goal_cell<'a>(evs: impl IntoIterator<Item = &'a EvalResult>, goal: bool) -> String {
+    if !goal {
+        return String::new();
+    }
+    let d: Vec<Vec<f64>> = (evs.into_iter())
+        .map(|e| e.goal_distance_per_mode.clone())
+        .collect();
+    format!(" {} |", mode_means(&d, 3))
+}
+
 /// One row of a paper table: `| label | seeds | NMI… | ENT… |` and the
 /// [`ROW_TAIL`] columns (and [`GOAL_TAIL`] where `goal`) over the finished
 /// ones of `cells`, beside the paper's `(NMI, ENT)` where it has them
@@ -190,10 +202,7 @@ fn paper_row(
         ),
         _ => ("–".into(), "–".into()),
     };
-    let dist = match goal {
-        true => format!(" {} |", per_mode(&|e| e.goal_distance_per_mode.clone(), 3)),
-        false => String::new(),
-    };
+    let dist = goal_cell(&evs, goal);
     Ok(format!(
         "| {label} | {}/{} | {} | {} | {reward} | {norm} | {norm_modes} | {lens} | {full} |{dist}\n",
         evs.len(),
@@ -548,18 +557,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
                 .collect::<Vec<_>>(),
             2,
         );
-        let dist = match goal {
-            true => format!(
-                " {} |",
-                mode_means(
-                    &ev.iter()
-                        .map(|e| e.goal_distance_per_mode.clone())
-                        .collect::<Vec<_>>(),
-                    3,
-                )
-            ),
-            false => String::new(),
-        };
+        let dist = goal_cell(ev.iter().copied(), goal);
         md.push_str(&format!(
             "| {env} | {algo} | {} | {} | {} | {} | {lens} | {full} |{dist} [{prior}] | {} | {} | {} |\n",
             ss.len(),
