@@ -133,7 +133,12 @@ fn table_head(lead: &str, goal: bool) -> String {
         true => format!("{ROW_TAIL} | {GOAL_TAIL}"),
         false => ROW_TAIL.to_string(),
     };
-    let head = format!("| {lead} | {tail} |");
+    with_delimiter(&format!("| {lead} | {tail} |"))
+}
+
+/// A markdown header row `head` and the delimiter row with as many cells
+/// (markdown needs them equal).
+fn with_delimiter(head: &str) -> String {
     let n = head.matches('|').count() - 1;
     format!("{head}\n{}|\n", "|---".repeat(n))
 }
@@ -521,10 +526,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         true => format!(" {GOAL_TAIL} (seed mean) |"),
         false => String::new(),
     };
-    md.push_str(&format!(
-        "| env | method | seeds | NMI ↑ | ENT ↓ | task reward ↑ | episode length per mode (seed mean) | full-length episodes per mode |{goal_head} p(c) at the end (seed mean) | env steps | wall s | env steps/s |\n|{}\n",
-        "---|".repeat(12 + goal as usize)
-    ));
+    md.push_str(&with_delimiter(&format!(
+        "| env | method | seeds | NMI ↑ | ENT ↓ | task reward ↑ | episode length per mode (seed mean) | full-length episodes per mode |{goal_head} p(c) at the end (seed mean) | env steps | wall s | env steps/s |"
+    )));
     for ((env, algo), ss) in &by {
         let ev: Vec<_> = ss.iter().filter_map(|s| s.eval.as_ref()).collect();
         let col = |f: &dyn Fn(&imitate::metrics::EvalResult) -> f64| {
