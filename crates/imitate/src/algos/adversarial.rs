@@ -75,7 +75,8 @@ impl AdversarialTrainer {
         let cloning = if cfg.bc_init_epochs > 0 || cfg.bc_steps > 0 {
             // Its own random stream: the training's stays as without it.
             let pseudo = cfg.bc_init_pseudo_labels.then_some(&cfg.classifier);
-            let mut c = super::bc::adversarial_cloning(&learner, demos, cfg.bc_lr, pseudo)?;
+            let mut c =
+                super::bc::adversarial_cloning(&learner, demos, (cfg.bc_lr, cfg.bc_loss), pseudo)?;
             if cfg.bc_balanced {
                 c = c.balanced();
             }

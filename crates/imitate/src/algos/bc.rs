@@ -27,8 +27,9 @@ use crate::data::{DemoSet, Split, Transitions};
 use crate::env::EnvSpec;
 use crate::error::ensure_finite;
 use crate::error::Result;
+use crate::nn::loss::{mse, squashed_mse};
 use crate::nn::TensorStore;
-use crate::nn::{loss::mse, Adam, AdamConfig, MlpCache};
+use crate::nn::{Adam, AdamConfig, MlpCache};
 use crate::rl::policy::Squash;
 use crate::rl::LatentSource;
 use crate::rng::{seeded, Rng};
@@ -56,6 +57,22 @@ impl Default for BcConfig {
             lr: 1e-3,
         }
     }
+}
+
+/// The space behaviour cloning regresses the policy's mean in
+/// (`TrainConfig::bc_loss`, for `bc` and for an adversarial training's cloning).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BcLoss {
+    /// The mean against `atanh(a)` (the clipped expert action): the
+    /// deterministic policy then reproduces the expert's action.
+    #[default]
+    PreSquash,
+    /// `tanh(mean)` against `a` ([`crate::nn::loss::squashed_mse`]): an
+    /// error is weighed by what it changes in the action, so actions at the
+    /// box's edge do not dominate the fit. For a clipping policy the same
+    /// as `pre-squash`.
+    Action,
 }
 
 /// `bc-unconditional`'s settings.
@@ -90,8 +107,11 @@ pub struct BcTrainer {
 /// ([`pretrain`]).
 pub struct Cloning {
     rows: Transitions,
-    /// `[n, act]` targets in the pre-squash space of the policy.
+    /// `[n, act]` targets: in the pre-squash space of the policy, or with
+    /// `squashed` the actions.
     target: Vec<f32>,
+    /// The error is taken after the policy's tanh ([`BcLoss::Action`]).
+    squashed: bool,
     /// A row's code is its label where it has one (else drawn at random).
     use_labels: bool,
     batch: usize,
@@ -105,20 +125,22 @@ pub struct Cloning {
 }
 
 impl Cloning {
-    /// Cloning of `rows` into `policy`, Adam at `lr` on minibatches of `batch`.
+    /// Cloning of `rows` into `policy`, Adam at `lr` on minibatches of
+    /// `batch`, the error taken in `loss`'s space.
     pub fn new(
         rows: Transitions,
         policy: &crate::rl::GaussianPolicy,
         use_labels: bool,
-        batch: usize,
-        lr: f32,
+        (batch, lr): (usize, f32),
+        loss: BcLoss,
     ) -> Self {
+        let squashed = loss == BcLoss::Action && policy.squash == Squash::Tanh;
         let target = rows
             .actions
             .iter()
             .map(|&x| match policy.squash {
-                Squash::Tanh => x.clamp(-0.999, 0.999).atanh(),
-                Squash::Clip => x,
+                Squash::Tanh if !squashed => x.clamp(-0.999, 0.999).atanh(),
+                Squash::Tanh | Squash::Clip => x,
             })
             .collect();
         let net = &policy.net;
@@ -128,6 +150,7 @@ impl Cloning {
             order: (0..rows.len()).collect(),
             rows,
             target,
+            squashed,
             use_labels,
             batch,
             cache: MlpCache::default(),
@@ -223,7 +246,11 @@ impl Cloning {
         // [m, obs + latent] -> mean [m, act]
         let mean = policy.net.forward(&x, idx.len(), &mut self.cache).to_vec();
         let mut dy = vec![0.0; mean.len()];
-        let err = mse(&mean, &y, 1.0, &mut dy);
+        let err = if self.squashed {
+            squashed_mse(&mean, &y, 1.0, &mut dy)
+        } else {
+            mse(&mean, &y, 1.0, &mut dy)
+        };
         self.grads.fill(0.0);
         policy
             .net
@@ -246,11 +273,11 @@ impl Cloning {
 /// The cloning of an adversarial training's head start and of its steps
 /// during training: every expert row outside the held-back split, labeled
 /// rows with their label as the code, the others with a random one, or
-/// with `pseudo` the [`pseudo_labels`]; Adam at `lr`.
+/// with `pseudo` the [`pseudo_labels`]; Adam at `lr`, the error in `loss`'s space.
 pub fn adversarial_cloning(
     learner: &Learner,
     demos: &DemoSet,
-    lr: f32,
+    (lr, loss): (f32, BcLoss),
     pseudo: Option<&crate::metrics::ClassifierConfig>,
 ) -> Result<Cloning> {
     let idx: Vec<usize> = (0..demos.data.len())
@@ -267,7 +294,13 @@ pub fn adversarial_cloning(
         rows.label = idx.iter().map(|&i| codes[i]).collect();
     }
     let batch = BcConfig::default().batch;
-    Ok(Cloning::new(rows, &learner.ppo.policy, true, batch, lr))
+    Ok(Cloning::new(
+        rows,
+        &learner.ppo.policy,
+        true,
+        (batch, lr),
+        loss,
+    ))
 }
 
 /// `epochs` passes of `cloning` over `learner`'s policy mean before an
@@ -304,7 +337,13 @@ impl BcTrainer {
         if cfg.obs_norm {
             learner.set_obs_norm(demos)?;
         }
-        let cloning = Cloning::new(rows, &learner.ppo.policy, bc.per_mode, bc.batch, bc.lr);
+        let cloning = Cloning::new(
+            rows,
+            &learner.ppo.policy,
+            bc.per_mode,
+            (bc.batch, bc.lr),
+            cfg.bc_loss,
+        );
         Ok(BcTrainer {
             cfg: bc,
             learner,
@@ -507,10 +546,41 @@ mod tests {
             }
             rare as f64 / (20 * c.batch) as f64
         };
-        let plain = Cloning::new(rows, &learner.ppo.policy, true, 256, 1e-3);
+        let plain = Cloning::new(
+            rows,
+            &learner.ppo.policy,
+            true,
+            (256, 1e-3),
+            BcLoss::default(),
+        );
         let p = share_of_rare(&plain);
         assert!((p - 0.1).abs() < 0.03, "{p}");
         let b = share_of_rare(&plain.balanced());
         assert!((b - 0.5).abs() < 0.03, "{b}");
+    }
+
+    /// In the action space the cloning fits `tanh(mean)` to the actions,
+    /// those at the box's edge included, and reports that error.
+    #[test]
+    fn action_space_cloning_fits_the_squashed_action() {
+        let cfg = TrainConfig::default();
+        let learner = Learner::new(&cfg, 1, 1, 1, &mut seeded(0)).unwrap();
+        let mut policy = learner.ppo.policy.clone();
+        let mut rows = Transitions::new(1, 1);
+        for i in 0..64 {
+            let x = i as f32 / 32.0 - 1.0;
+            // half the actions at the edge, as a saturated expert's are
+            let a = (2.0 * x).clamp(-1.0, 1.0);
+            rows.push(&[x], &[a], &[x], 0, false, 0, 0, Split::Labeled);
+        }
+        let mut c = Cloning::new(rows, &policy, true, (16, 1e-2), BcLoss::Action);
+        assert!(c.squashed && c.target.iter().all(|t| t.abs() <= 1.0));
+        let mut rng = seeded(2);
+        let first = c.epoch(&mut policy, &learner.latent, &mut rng);
+        let mut last = first;
+        for _ in 0..300 {
+            last = c.epoch(&mut policy, &learner.latent, &mut rng);
+        }
+        assert!(last < 0.01 && last < first / 10.0, "{first} -> {last}");
     }
 }

@@ -199,6 +199,10 @@ pub struct TrainConfig {
     /// Adam learning rate of the cloning (`bc_init_epochs`, `bc_steps`).
     #[serde(default = "default_bc_lr")]
     pub bc_lr: f32,
+    /// The space every behaviour cloning (`bc`, `bc_init_epochs`,
+    /// `bc_steps`) takes its error in (see [`super::bc::BcLoss`]).
+    #[serde(default)]
+    pub bc_loss: super::bc::BcLoss,
     /// The method's settings: the fields of its config struct (see its module).
     pub method: Table,
     /// PPO settings.
@@ -311,6 +315,7 @@ impl TrainConfig {
             bc_steps: 0,
             bc_balanced: false,
             bc_lr: default_bc_lr(),
+            bc_loss: Default::default(),
             method: (super::entry(algo)?.defaults)(),
             ppo: PpoConfig::default(),
             eval: EvalConfig::default(),

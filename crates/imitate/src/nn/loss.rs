@@ -167,6 +167,26 @@ pub fn mse(pred: &[f32], target: &[f32], scale: f32, grad: &mut [f32]) -> f32 {
     (total / n as f64) as f32
 }
 
+/// Mean squared error of `tanh(pre)` against `target`, with `scale` times its
+/// gradient with respect to `pre` added to `grad`. Why: an expert whose
+/// actions sit at the box's edge (a fifth of a Humanoid SAC expert's, after
+/// the demonstration noise is clipped) gives pre-squash targets of
+/// `atanh(±0.999) ≈ ±3.8` beside `±1.5` for the same state, and regressing
+/// them in that space spends the fit on the saturated dimensions; in the
+/// action space an error at the edge costs what it costs the action.
+pub fn squashed_mse(pre: &[f32], target: &[f32], scale: f32, grad: &mut [f32]) -> f32 {
+    assert!(pre.len() == target.len() && grad.len() == pre.len());
+    let n = pre.len().max(1) as f32;
+    let mut total = 0.0f64;
+    for ((&p, &t), g) in pre.iter().zip(target).zip(grad.iter_mut()) {
+        let y = p.tanh();
+        let d = y - t;
+        total += (d * d) as f64;
+        *g += scale * 2.0 * d * (1.0 - y * y) / n;
+    }
+    (total / n as f64) as f32
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -271,5 +291,17 @@ pub(crate) mod tests {
         check(&[0.1, 0.2, 0.3], &|x, g| 2.0 * l1(x, &t, 2.0, g));
         let mut g = vec![0.0; 3];
         assert!((l1(&[0.0; 3], &t, 1.0, &mut g) - 3.5 / 3.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn squashed_mse_is_the_action_space_error_and_its_gradient() {
+        let t = [0.5, -1.0, 1.0];
+        check(&[0.1, -2.0, 1.5], &|x, g| 2.0 * squashed_mse(x, &t, 2.0, g));
+        // Far past the edge a saturated target costs almost nothing more.
+        let mut g = vec![0.0; 1];
+        let e = squashed_mse(&[6.0], &[1.0], 1.0, &mut g);
+        assert!(e < 1e-8 && g[0].abs() < 1e-8, "{e} {g:?}");
+        let e = squashed_mse(&[0.0], &[0.5], 1.0, &mut g);
+        assert!((e - 0.25).abs() < 1e-7);
     }
 }
