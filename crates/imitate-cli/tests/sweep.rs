@@ -285,7 +285,14 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
             .find(|x| x.starts_with(&format!("| {l} · ess-infogail | 1/1 |")))
             .unwrap_or_else(|| panic!("no row of {l}: {v}"));
         assert_eq!(row.matches('|').count(), 10, "{row}");
+        // and each finished seed on its own row of the per-seed table
+        let seed_row = v
+            .lines()
+            .find(|x| x.starts_with(&format!("| {l} · ess-infogail · s0 | 1/1 |")))
+            .unwrap_or_else(|| panic!("no per-seed row of {l}: {v}"));
+        assert_eq!(seed_row.matches('|').count(), 10, "{seed_row}");
     }
+    assert!(v.contains("### trajectory2d, per seed"), "{v}");
     // A variant's own budget is named beside the sweep's.
     assert!(
         v.contains("4800 env steps per run, variant l20: 2880;"),
