@@ -1,8 +1,9 @@
 //! Behaviour cloning: the cheap supervised reference.
 //!
-//! The policy's mean is regressed onto the expert's actions (in the
-//! pre-squash space, `atanh(a)` for a tanh policy, so that the deterministic
-//! policy reproduces the expert's action), with no environment interaction.
+//! The policy's mean is regressed onto the expert's actions (by default in
+//! the pre-squash space, `atanh(a)` for a tanh policy, so that the
+//! deterministic policy reproduces the expert's action; with
+//! [`BcLoss::Action`] after the tanh), with no environment interaction.
 //! - `bc` (per mode): trained on the small labeled set, the code input is the
 //!   one-hot label, so code `j` imitates mode `j`.
 //! - `bc-unconditional`: trained on all unlabeled and labeled expert rows with
