@@ -254,9 +254,8 @@ fn cloning_gives_the_policy_a_head_start() {
     let g0 = gap(&mut before);
     let pretrained = |epochs| {
         let mut l = fresh();
-        let mut c =
-            imitate::algos::bc::adversarial_cloning(&l, &d, (1e-3, Default::default()), None)
-                .unwrap();
+        let mut c = imitate::algos::bc::adversarial_cloning(&l, &d, 1e-3, Default::default(), None)
+            .unwrap();
         let mut rng = imitate::rng::seeded(7);
         let e = imitate::algos::bc::pretrain(&mut l, &mut c, epochs, &mut rng).unwrap();
         (l, e)

@@ -76,7 +76,7 @@ impl AdversarialTrainer {
             // Its own random stream: the training's stays as without it.
             let pseudo = cfg.bc_init_pseudo_labels.then_some(&cfg.classifier);
             let mut c =
-                super::bc::adversarial_cloning(&learner, demos, (cfg.bc_lr, cfg.bc_loss), pseudo)?;
+                super::bc::adversarial_cloning(&learner, demos, cfg.bc_lr, cfg.bc_loss, pseudo)?;
             if cfg.bc_balanced {
                 c = c.balanced();
             }

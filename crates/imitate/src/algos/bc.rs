@@ -132,7 +132,8 @@ impl Cloning {
         rows: Transitions,
         policy: &crate::rl::GaussianPolicy,
         use_labels: bool,
-        (batch, lr): (usize, f32),
+        batch: usize,
+        lr: f32,
         loss: BcLoss,
     ) -> Self {
         let squashed = loss == BcLoss::Action && policy.squash == Squash::Tanh;
@@ -278,7 +279,8 @@ impl Cloning {
 pub fn adversarial_cloning(
     learner: &Learner,
     demos: &DemoSet,
-    (lr, loss): (f32, BcLoss),
+    lr: f32,
+    loss: BcLoss,
     pseudo: Option<&crate::metrics::ClassifierConfig>,
 ) -> Result<Cloning> {
     let idx: Vec<usize> = (0..demos.data.len())
@@ -299,7 +301,8 @@ pub fn adversarial_cloning(
         rows,
         &learner.ppo.policy,
         true,
-        (batch, lr),
+        batch,
+        lr,
         loss,
     ))
 }
@@ -342,7 +345,8 @@ impl BcTrainer {
             rows,
             &learner.ppo.policy,
             bc.per_mode,
-            (bc.batch, bc.lr),
+            bc.batch,
+            bc.lr,
             cfg.bc_loss,
         );
         Ok(BcTrainer {
@@ -551,7 +555,8 @@ mod tests {
             rows,
             &learner.ppo.policy,
             true,
-            (256, 1e-3),
+            256,
+            1e-3,
             BcLoss::default(),
         );
         let p = share_of_rare(&plain);
@@ -574,7 +579,7 @@ mod tests {
             let a = (2.0 * x).clamp(-1.0, 1.0);
             rows.push(&[x], &[a], &[x], 0, false, 0, 0, Split::Labeled);
         }
-        let mut c = Cloning::new(rows, &policy, true, (16, 1e-2), BcLoss::Action);
+        let mut c = Cloning::new(rows, &policy, true, 16, 1e-2, BcLoss::Action);
         assert!(c.squashed && c.target.iter().all(|t| t.abs() <= 1.0));
         let mut rng = seeded(2);
         let first = c.epoch(&mut policy, &learner.latent, &mut rng);
