@@ -366,6 +366,33 @@ fn checkpoint_round_trip(obs_norm: bool) {
     assert_eq!(r1, r2);
 }
 
+/// An evaluation with the demonstrations' action noise is seeded (the same
+/// figures twice), is not the deterministic one, and refuses a negative σ.
+#[test]
+fn a_noisy_evaluation_is_seeded_and_not_the_deterministic_one() {
+    let d = demos();
+    let mut cfg = tiny("ess-infogail", 2);
+    cfg.total_env_steps = 960;
+    let (_, mut learner) = train(&cfg, &make_env, &d, None, None, &mut |_| Ok(())).unwrap();
+    let mut clf = classifier(&d);
+    let mut run = |action_noise: f32| {
+        let e = EvalConfig {
+            steps_per_code: 200,
+            repeats: 1,
+            every_env_steps: 0,
+            action_noise,
+            ..Default::default()
+        };
+        let (p, l) = (&mut learner.ppo.policy, &learner.latent);
+        evaluate(&make_env, p, l, &mut clf, &e, 5, None)
+    };
+    let (plain, noisy, again) = (run(0.0).unwrap(), run(0.1).unwrap(), run(0.1).unwrap());
+    assert_eq!(noisy, again);
+    assert_ne!(noisy.task_reward_per_mode, plain.task_reward_per_mode);
+    let err = run(-0.1).unwrap_err().to_string();
+    assert!(err.contains("eval.action_noise"), "{err}");
+}
+
 #[test]
 fn methods_that_need_labels_refuse_unlabeled_demos() {
     let mut d = demos();

@@ -24,6 +24,18 @@ pub struct Args {
     /// Where to export the evaluation rollouts (default RUN_DIR/eval_rollouts.npz).
     #[arg(long)]
     pub export: Option<PathBuf>,
+    /// Add N(0, SIGMA²) to every action after the policy, clipped to ±1, as
+    /// the experts act in the demonstrations (0.1); default: the run's
+    /// eval.action_noise (0: the deterministic policy).
+    #[arg(long, value_name = "SIGMA")]
+    pub action_noise: Option<f32>,
+    /// Folder of the experts that made the run's demonstrations, for the
+    /// normalised task reward (default: experts/ENV).
+    #[arg(long)]
+    pub experts: Option<PathBuf>,
+    /// Where to write the evaluation's figures (default RUN_DIR/eval.json).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
     /// Overwrite existing eval.json / export files.
     #[arg(long)]
     pub force: bool,
@@ -42,13 +54,19 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .export
         .clone()
         .unwrap_or_else(|| rd.path().join("eval_rollouts.npz"));
-    let json = rd.path().join("eval.json");
+    let json = a
+        .json
+        .clone()
+        .unwrap_or_else(|| rd.path().join("eval.json"));
     for p in [&export, &json] {
         ensure_free(p, a.force)?;
     }
     let mut ecfg = cfg.eval.clone();
     if let Some(r) = a.repeats {
         ecfg.repeats = r;
+    }
+    if let Some(sigma) = a.action_noise {
+        ecfg.action_noise = sigma;
     }
     let mut kept = EvalRollouts::default();
     let t = std::time::Instant::now();
@@ -64,7 +82,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     // The normalised task reward per mode: 0 a random policy, 1 the experts
     // of the demonstrations (both rolled out here).
     let mut out = serde_json::to_value(&res)?;
-    let refs = imitate::metrics::References::measure(make()?.as_mut(), None, 10, a.seed);
+    let refs =
+        imitate::metrics::References::measure(make()?.as_mut(), a.experts.as_deref(), 10, a.seed);
     let normalized = match refs {
         Ok(r) => {
             let n = r.per_mode(&res.task_reward_per_mode);
@@ -76,8 +95,12 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     };
     imitate::files::write_atomic(&json, serde_json::to_string_pretty(&out)?.as_bytes())?;
     kept.save(&export, &spec.id)?;
+    let noise = match ecfg.action_noise > 0.0 {
+        true => format!(" (actions + N(0, {}²))", ecfg.action_noise),
+        false => String::new(),
+    };
     ui.info(format!(
-        "{}: NMI {:.3}  ENT {:.3}  task reward {:.2} ({}) in {:.1}s",
+        "{}{noise}: NMI {:.3}  ENT {:.3}  task reward {:.2} ({}) in {:.1}s",
         a.run_dir.display(),
         res.nmi,
         res.ent,

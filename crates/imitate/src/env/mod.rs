@@ -250,10 +250,15 @@ pub fn with_params<T: Serialize + serde::de::DeserializeOwned>(
 }
 
 /// Env parameters that change only a reward (the shared training reward, or
-/// the balance anchor and speed cap an expert trains on), not the dynamics or the
+/// the balance costs and speed cap an expert trains on), not the dynamics or the
 /// observations: an expert or a demonstration file made without them serves
 /// a run with them, and the other way round.
-pub const REWARD_ONLY_PARAMS: &[&str] = &["shared_reward", "balance_anchor", "speed_cap"];
+pub const REWARD_ONLY_PARAMS: &[&str] = &[
+    "shared_reward",
+    "balance_anchor",
+    "balance_speed_cost",
+    "speed_cap",
+];
 
 /// Whether env parameters `a` and `b` make the same dynamics and evaluation
 /// (equal but for [`REWARD_ONLY_PARAMS`]).

@@ -128,6 +128,15 @@ pub struct LocomotionConfig {
     /// and then left out of the recorded parameters.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub balance_anchor: f64,
+    /// Balance mode only: its evaluation reward also pays
+    /// `−balance_speed_cost·min(|v_x|, 0.2)` per step. Why: unlike the anchor's
+    /// offset, v_x is in the observation, so a policy without privileged
+    /// inputs can act on the cost of a slow creep. The 0.2 m/s bound keeps a
+    /// fall's speed from costing more than staying up pays: keep
+    /// `0.2·balance_speed_cost` below the alive bonus (Humanoid 5, Walker2d 1).
+    /// Reward-only, left out of the recorded parameters at 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub balance_speed_cost: f64,
     /// Forward and backward modes only: the speed term of their evaluation
     /// reward stops growing at `speed_cap` m/s (`g = min(±v_x, cap)`; 0, the
     /// default, is no cap). For training an expert that runs fast enough and
@@ -173,10 +182,14 @@ impl LocomotionConfig {
             terminate_when_unhealthy: true,
             shared_reward: SharedReward::Alive,
             balance_anchor: 0.0,
+            balance_speed_cost: 0.0,
             speed_cap: 0.0,
         }
     }
 }
+
+/// The speed above which [`LocomotionConfig::balance_speed_cost`] stops growing (m/s).
+const BALANCE_SPEED_BOUND: f64 = 0.2;
 
 /// `(shared training reward, mode's evaluation reward)` of a locomotion step
 /// of `kind` in mode `mode` (0 forward, 1 backward, 2 balance), `dx` the
@@ -207,7 +220,7 @@ fn locomotion_rewards(
         _ => -v.abs(),
     };
     let anchor = if mode == 2 {
-        c.balance_anchor * dx.abs()
+        c.balance_anchor * dx.abs() + c.balance_speed_cost * v.abs().min(BALANCE_SPEED_BOUND)
     } else {
         0.0
     };
@@ -315,11 +328,12 @@ impl MultiGoalEnv {
                 if c.max_steps < 1
                     || bad(c.reset_noise)
                     || bad(c.balance_anchor)
+                    || bad(c.balance_speed_cost)
                     || bad(c.speed_cap)
                 {
                     return Err(Error::config(
                         "env.params",
-                        "max_steps ≥ 1, reset_noise ≥ 0, balance_anchor ≥ 0 and speed_cap ≥ 0 required",
+                        "max_steps ≥ 1 and reset_noise, balance_anchor, balance_speed_cost, speed_cap ≥ 0 required",
                     ));
                 }
                 (3, c.max_steps, serde_json::to_value(c), gym.obs_dim())
@@ -621,6 +635,34 @@ mod tests {
         assert!(make("humanoid", Some(&p)).is_err());
         let zero = serde_json::to_value(&plain).unwrap();
         assert!(zero.get("balance_anchor").is_none(), "{zero}");
+    }
+
+    /// The speed cost charges the balance mode `cost·min(|v_x|, 0.2)` either
+    /// way and no other mode anything; it is not recorded at 0.
+    #[test]
+    fn the_balance_speed_cost_is_bounded_and_balance_only() {
+        let plain = LocomotionConfig::for_kind(Kind::Humanoid);
+        let c = LocomotionConfig {
+            balance_speed_cost: 10.0,
+            ..plain.clone()
+        };
+        for (v, paid) in [(0.05, 0.5), (-0.05, 0.5), (-3.0, 2.0)] {
+            for mode in 0..3 {
+                let (s0, e0) =
+                    locomotion_rewards(Kind::Humanoid, &plain, mode, &step(v, true), 1.0);
+                let (s1, e1) = locomotion_rewards(Kind::Humanoid, &c, mode, &step(v, true), 1.0);
+                assert_eq!(s1, s0);
+                let cost = if mode == 2 { paid } else { 0.0 };
+                assert!(
+                    (e0 - e1 - cost).abs() < 1e-12,
+                    "v {v} mode {mode}: {e0} {e1}"
+                );
+            }
+        }
+        let p = serde_json::json!({ "balance_speed_cost": -1.0 });
+        assert!(make("humanoid", Some(&p)).is_err());
+        let zero = serde_json::to_value(&plain).unwrap();
+        assert!(zero.get("balance_speed_cost").is_none(), "{zero}");
     }
 
     /// The cap bounds the forward and backward modes' speed term from above

@@ -2,6 +2,8 @@
 //! one-hot code `c = e_j`, reset the env to mode `j`, act deterministically,
 //! classify every `(s_{t+1}, a_t)` and fill row `j` of the count matrix; the
 //! per-mode task reward is the mean episode return of the mode's own reward.
+//! (`EvalConfig::action_noise` perturbs the deterministic actions the way the
+//! demonstrations' experts act.)
 
 use serde::{Deserialize, Serialize};
 
@@ -9,6 +11,7 @@ use super::classifier::{features, BehaviourClassifier};
 use super::cluster::{ent, ent_paper, nmi};
 use crate::env::{Env, VecEnv};
 use crate::error::Result;
+use crate::rl::action_noise::ActionNoiseEnv;
 use crate::rl::LatentSpace;
 use crate::rl::{GaussianPolicy, LatentSource, Rollout};
 use crate::rng::{child_seed, seeded};
@@ -44,6 +47,13 @@ pub struct EvalConfig {
     pub sample_eps: bool,
     /// How NMI and ENT are computed.
     pub protocol: MetricProtocol,
+    /// Standard deviation of Gaussian noise added to every action after the
+    /// policy, then clipped to ±1 ([`crate::rl::action_noise`]); 0 (default):
+    /// none. Why: the experts at the normalised reward's top end act with the
+    /// demonstrations' noise ([`crate::rl::expert::EXPERT_NOISE`]), so
+    /// setting it to that measures the imitator as the experts are measured.
+    /// The classifier still sees the policy's own actions.
+    pub action_noise: f32,
 }
 
 impl Default for EvalConfig {
@@ -54,15 +64,23 @@ impl Default for EvalConfig {
             every_env_steps: 200_000,
             sample_eps: false,
             protocol: MetricProtocol::Paper,
+            action_noise: 0.0,
         }
     }
 }
 
 impl EvalConfig {
-    /// Checks ranges: `steps_per_code` and `repeats` ≥ 1.
+    /// Checks ranges: `steps_per_code` and `repeats` ≥ 1, `action_noise` ≥ 0.
     pub fn validate(&self) -> Result<()> {
         crate::error::at_least("eval.steps_per_code", self.steps_per_code, 1)?;
-        crate::error::at_least("eval.repeats", self.repeats, 1)
+        crate::error::at_least("eval.repeats", self.repeats, 1)?;
+        if !(self.action_noise >= 0.0 && self.action_noise.is_finite()) {
+            return Err(crate::error::Error::config(
+                "eval.action_noise",
+                format!("must be a finite value ≥ 0, got {}", self.action_noise),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -209,7 +227,13 @@ pub fn evaluate(
         let mut rep_counts = vec![vec![0.0; classifier.num_modes()]; k];
         for j in 0..k {
             let envs = (0..n_envs)
-                .map(|_| make_env())
+                .map(|_| -> Result<Box<dyn Env>> {
+                    let e = make_env()?;
+                    Ok(match cfg.action_noise > 0.0 {
+                        true => Box::new(ActionNoiseEnv::new(e, cfg.action_noise)),
+                        false => e,
+                    })
+                })
                 .collect::<Result<Vec<_>>>()?;
             let s = child_seed(seed, (rep * k + j) as u64);
             let mut venv = VecEnv::new(envs, s);
