@@ -244,7 +244,7 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
     let spec = SPEC
         .replace(r#"methods = ["gail", "ess-infogail"]"#, r#"methods = ["ess-infogail"]"#)
         .replace("seeds = [0, 1]", "seeds = [0]")
-        + "\n[[variant]]\nname = \"l5\"\ndemos = { label_fraction = 0.05 }\n\n[[variant]]\nname = \"l20\"\ndemos = { label_fraction = 0.2 }\nset = { total_env_steps = 2880 }\n";
+        + "\n[[variant]]\nname = \"l5\"\ndemos = { label_fraction = 0.05 }\n\n[[variant]]\nname = \"l20\"\ndemos = { label_fraction = 0.2, experts = \"elsewhere\" }\nset = { total_env_steps = 2880 }\n";
     std::fs::write(d.join("f.toml"), spec).unwrap();
     let (ok, log) = imitate(d, &["sweep", "f.toml", "--dir", "f", "--jobs", "2"]);
     assert!(ok, "{log}");
@@ -293,6 +293,18 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
         assert_eq!(seed_row.matches('|').count(), 10, "{seed_row}");
     }
     assert!(v.contains("### trajectory2d, per seed"), "{v}");
+    // A variant's own demonstrations are named, and normalised against their
+    // experts (on the 2D task the scripted ones, whatever the folder).
+    assert!(
+        v.contains("Variant `l20`'s demonstrations: `imitate demos --per-mode 600 --label-fraction 0.2 --experts elsewhere`."),
+        "{v}"
+    );
+    assert!(
+        v.contains(
+            "Variant `l20` is normalised against its own demonstrations' experts (elsewhere: "
+        ),
+        "{v}"
+    );
     // A variant's own budget is named beside the sweep's.
     assert!(
         v.contains("4800 env steps per run, variant l20: 2880;"),

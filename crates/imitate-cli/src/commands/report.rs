@@ -379,6 +379,56 @@ fn references(
     )
 }
 
+/// The ends of the normalised task reward per variant: `first` (the env
+/// head's, from its first finished cell) unless the variant's demonstrations
+/// came from another experts folder, whose experts are rolled out then; and,
+/// for the heading, a line per variant whose demonstrations differ from the
+/// first cell's.
+fn variant_references<'a>(
+    env: &str,
+    names: &[&'a str],
+    done: &[&&Cell],
+    first: Option<imitate::metrics::References>,
+    ui: &Ui,
+) -> Result<(
+    std::collections::BTreeMap<&'a str, Option<imitate::metrics::References>>,
+    String,
+)> {
+    let experts_of = |c: &Cell| c.demo_params.experts.clone();
+    let head_experts = done.first().map(|c| experts_of(c));
+    let (mut out, mut notes) = (std::collections::BTreeMap::new(), String::new());
+    for &v in names {
+        let cell = done.iter().find(|c| c.variant == v);
+        if let (Some(c), Some(h)) = (cell, done.first()) {
+            if c.demo_params != h.demo_params {
+                notes.push_str(&format!(
+                    "Variant `{v}`'s demonstrations: `imitate demos {}`.\n\n",
+                    c.demo_params.args().join(" ")
+                ));
+            }
+        }
+        let r = match cell {
+            Some(c) if head_experts.as_ref() != Some(&experts_of(c)) => {
+                let cfg = imitate::algos::TrainConfig::from_run(
+                    &imitate::experiment::RunDir::open(&c.dir)?,
+                )?;
+                let r = references(c, &cfg, &format!("{env}, variant {v}"), ui)?;
+                if let Some(r) = &r {
+                    notes.push_str(&format!(
+                        "Variant `{v}` is normalised against its own demonstrations' experts ({}: {:.2}).\n\n",
+                        experts_of(c).map_or("the env's".into(), |p| p.display().to_string()),
+                        r.expert.iter().sum::<f64>() / r.expert.len() as f64
+                    ));
+                }
+                r
+            }
+            _ => first.clone(),
+        };
+        out.insert(v, r);
+    }
+    Ok((out, notes))
+}
+
 /// Every variant of a sweep beside the others (no paper column): per env, a
 /// row per variant and method, for comparisons the paper does not make
 /// (experiments/paper-vs-code.toml).
@@ -406,6 +456,8 @@ fn variants(a: &Args, dir: &std::path::Path, ui: &Ui) -> Result<()> {
         let done: Vec<_> = of_env.iter().filter(|c| c.is_done()).collect();
         let (head, refs) = env_head(env, &done, ui)?;
         md.push_str(&head);
+        let (var_refs, notes) = variant_references(env, &names, &done, refs, ui)?;
+        md.push_str(&notes);
         let goal = has_goal(of_env.iter().copied())?;
         md.push_str(&table_head("variant · method | seeds | NMI | ENT", goal));
         for v in &names {
@@ -414,7 +466,7 @@ fn variants(a: &Args, dir: &std::path::Path, ui: &Ui) -> Result<()> {
                     .filter(|c| &c.algo == m && c.variant == *v)
                     .collect();
                 let label = format!("{v} · {m}");
-                md.push_str(&paper_row(&label, &of, None, refs.as_ref(), goal)?);
+                md.push_str(&paper_row(&label, &of, None, var_refs[v].as_ref(), goal)?);
             }
         }
         // Targets such as "every mode on at least 2 seeds" are read per seed.
@@ -428,7 +480,7 @@ fn variants(a: &Args, dir: &std::path::Path, ui: &Ui) -> Result<()> {
                 let of = (done.iter()).map(|c| **c);
                 for c in of.filter(|c| &c.algo == m && c.variant == *v) {
                     let label = format!("{v} · {m} · s{}", c.seed);
-                    md.push_str(&paper_row(&label, &[c], None, refs.as_ref(), goal)?);
+                    md.push_str(&paper_row(&label, &[c], None, var_refs[v].as_ref(), goal)?);
                 }
             }
         }
