@@ -219,7 +219,7 @@ fn locomotion_rewards(
         1 => cap(-v),
         _ => -v.abs(),
     };
-    let anchor = if mode == 2 {
+    let balance_cost = if mode == 2 {
         c.balance_anchor * dx.abs() + c.balance_speed_cost * v.abs().min(BALANCE_SPEED_BOUND)
     } else {
         0.0
@@ -235,7 +235,7 @@ fn locomotion_rewards(
             0.6 * w * v.abs() + 0.3 * h
         }
     };
-    (shared, base + w * g - anchor)
+    (shared, base + w * g - balance_cost)
 }
 
 /// The task-specific part of a [`MultiGoalEnv`].
@@ -615,6 +615,23 @@ mod tests {
         assert_eq!(eval, 1.0 - 0.375 + 3.0);
     }
 
+    /// That `c` costs the balance mode's evaluation reward `paid` more than
+    /// the plain Humanoid config does on a step at `v` with offset `dx`, and
+    /// costs no other mode, nor the shared reward, anything.
+    fn assert_balance_cost(c: &LocomotionConfig, v: f64, dx: f64, paid: f64) {
+        let plain = LocomotionConfig::for_kind(Kind::Humanoid);
+        for mode in 0..3 {
+            let (s0, e0) = locomotion_rewards(Kind::Humanoid, &plain, mode, &step(v, true), dx);
+            let (s1, e1) = locomotion_rewards(Kind::Humanoid, c, mode, &step(v, true), dx);
+            assert_eq!(s1, s0);
+            let cost = if mode == 2 { paid } else { 0.0 };
+            assert!(
+                (e0 - e1 - cost).abs() < 1e-12,
+                "v {v} mode {mode}: {e0} {e1}"
+            );
+        }
+    }
+
     /// The anchor costs the balance mode `anchor·|dx|` and no other mode
     /// anything; the shared reward never sees it.
     #[test]
@@ -624,13 +641,7 @@ mod tests {
             balance_anchor: 0.5,
             ..plain.clone()
         };
-        for mode in 0..3 {
-            let (s0, e0) = locomotion_rewards(Kind::Humanoid, &plain, mode, &step(0.1, true), -0.4);
-            let (s1, e1) = locomotion_rewards(Kind::Humanoid, &c, mode, &step(0.1, true), -0.4);
-            assert_eq!(s1, s0);
-            let cost = if mode == 2 { 0.5 * 0.4 } else { 0.0 };
-            assert!((e0 - e1 - cost).abs() < 1e-12, "mode {mode}: {e0} {e1}");
-        }
+        assert_balance_cost(&c, 0.1, -0.4, 0.5 * 0.4);
         let p = serde_json::json!({ "balance_anchor": -1.0 });
         assert!(make("humanoid", Some(&p)).is_err());
         let zero = serde_json::to_value(&plain).unwrap();
@@ -647,17 +658,7 @@ mod tests {
             ..plain.clone()
         };
         for (v, paid) in [(0.05, 0.5), (-0.05, 0.5), (-3.0, 2.0)] {
-            for mode in 0..3 {
-                let (s0, e0) =
-                    locomotion_rewards(Kind::Humanoid, &plain, mode, &step(v, true), 1.0);
-                let (s1, e1) = locomotion_rewards(Kind::Humanoid, &c, mode, &step(v, true), 1.0);
-                assert_eq!(s1, s0);
-                let cost = if mode == 2 { paid } else { 0.0 };
-                assert!(
-                    (e0 - e1 - cost).abs() < 1e-12,
-                    "v {v} mode {mode}: {e0} {e1}"
-                );
-            }
+            assert_balance_cost(&c, v, 1.0, paid);
         }
         let p = serde_json::json!({ "balance_speed_cost": -1.0 });
         assert!(make("humanoid", Some(&p)).is_err());
