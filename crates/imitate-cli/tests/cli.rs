@@ -224,6 +224,8 @@ fn mujoco_experts_demos_and_training() {
         &["demos", "--env", "reacher6", "--env-param", "num_modes=3"],
     );
     assert!(!ok && out.contains("experts/reacher6"), "{out}");
+    // Experts kept elsewhere: the demonstrations record their folder.
+    std::fs::rename(d.join("experts/reacher6"), d.join("mine")).unwrap();
     let mut args = vec![
         "demos",
         "--per-mode",
@@ -232,6 +234,8 @@ fn mujoco_experts_demos_and_training() {
         "0.1",
         "--out",
         "r.npz",
+        "--experts",
+        "mine",
     ];
     args.extend_from_slice(&env);
     let (ok, out) = imitate(d, &args);
@@ -255,4 +259,17 @@ fn mujoco_experts_demos_and_training() {
     let (ok, out) = imitate(d, &args);
     assert!(ok, "{out}");
     assert!(d.join("run/summary.json").is_file());
+    // The evaluation's normalised task reward rolls out the experts the
+    // demonstrations name (experts/reacher6 no longer exists).
+    let (ok, out) = imitate(d, &["eval", "run", "--repeats", "1"]);
+    assert!(ok && out.contains("r.npz (mine)"), "{out}");
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("run/eval.json")).unwrap()).unwrap();
+    assert_eq!(
+        eval["normalized_task_reward_per_mode"]
+            .as_array()
+            .map(Vec::len),
+        Some(2),
+        "{eval}"
+    );
 }

@@ -30,7 +30,8 @@ pub struct Args {
     #[arg(long, value_name = "SIGMA")]
     pub action_noise: Option<f32>,
     /// Folder of the experts that made the run's demonstrations, for the
-    /// normalised task reward (default: experts/ENV).
+    /// normalised task reward (default: the folder the run's demonstration
+    /// file names, else experts/ENV).
     #[arg(long)]
     pub experts: Option<PathBuf>,
     /// Where to write the evaluation's figures (default RUN_DIR/eval.json).
@@ -82,8 +83,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     // The normalised task reward per mode: 0 a random policy, 1 the experts
     // of the demonstrations (both rolled out here).
     let mut out = serde_json::to_value(&res)?;
+    let experts = a.experts.clone().or_else(|| demos_experts(&cfg, ui));
     let refs =
-        imitate::metrics::References::measure(make()?.as_mut(), a.experts.as_deref(), 10, a.seed);
+        imitate::metrics::References::measure(make()?.as_mut(), experts.as_deref(), 10, a.seed);
     let normalized = match refs {
         Ok(r) => {
             let n = r.per_mode(&res.task_reward_per_mode);
@@ -119,6 +121,31 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         export.display()
     ));
     Ok(())
+}
+
+/// The experts folder the run's demonstration file records (files built
+/// before it was recorded, or by scripted experts, name none).
+fn demos_experts(cfg: &imitate::algos::TrainConfig, ui: &Ui) -> Option<PathBuf> {
+    let demos = cfg.demos.as_ref()?;
+    match imitate::data::DemoSet::read_info(demos) {
+        Ok(info) => {
+            let dir = info["experts"].as_str().map(PathBuf::from);
+            if let Some(d) = &dir {
+                ui.info(format!(
+                    "normalising against the experts of {} ({})",
+                    demos.display(),
+                    d.display()
+                ));
+            }
+            dir
+        }
+        Err(e) => {
+            ui.info(format!(
+                "cannot read which experts made the demonstrations: {e}"
+            ));
+            None
+        }
+    }
 }
 
 fn round2(v: &[f64]) -> Vec<f64> {

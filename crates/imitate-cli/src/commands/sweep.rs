@@ -227,19 +227,26 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
             files.push(c);
         }
     }
-    for c in files {
-        let log = logs.join(format!(
-            "demos-{}.log",
-            c.demos.file_stem().unwrap_or_default().to_string_lossy()
-        ));
-        ui.info(format!("building {} ({})", c.demos.display(), c.env));
-        let mut child = spawn(&demo_args(c), &log)?;
-        // `wait` would close the child's stdin first, which tells it we died.
-        let pipe = child.stdin.take();
-        let ok = child.wait()?.success();
-        drop(pipe);
-        if !ok {
-            bad_demos.insert(c.demos.clone(), tail(&log));
+    // `--jobs` files at once: each build is one process on one core.
+    for batch in files.chunks(a.jobs) {
+        let mut building = Vec::new();
+        for c in batch {
+            let log = logs.join(format!(
+                "demos-{}.log",
+                c.demos.file_stem().unwrap_or_default().to_string_lossy()
+            ));
+            ui.info(format!("building {} ({})", c.demos.display(), c.env));
+            let mut child = spawn(&demo_args(c), &log)?;
+            // `wait` would close the child's stdin first, which tells it we died.
+            let pipe = child.stdin.take();
+            building.push((c, log, child, pipe));
+        }
+        for (c, log, mut child, pipe) in building {
+            let ok = child.wait()?.success();
+            drop(pipe);
+            if !ok {
+                bad_demos.insert(c.demos.clone(), tail(&log));
+            }
         }
     }
 

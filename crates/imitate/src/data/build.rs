@@ -263,6 +263,7 @@ pub fn build_demo_set(
         "unlabeled_per_mode": kept,
         "labeled_per_mode": n_labeled,
         "expert_episodes_per_mode": episodes,
+        "experts": expert.source().map(|d| d.display().to_string()),
     });
     Ok(DemoSet {
         env_id: spec.id.clone(),

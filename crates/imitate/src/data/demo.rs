@@ -272,7 +272,23 @@ fn string(a: Array, key: &str, path: &Path) -> Result<String> {
     }
 }
 
+/// The `info` member: informational JSON, Null when absent or unreadable.
+fn parse_info(a: Option<Array>, path: &Path) -> Result<serde_json::Value> {
+    Ok(match a {
+        Some(x) => {
+            serde_json::from_str(&string(x, "info", path)?).unwrap_or(serde_json::Value::Null)
+        }
+        None => serde_json::Value::Null,
+    })
+}
+
 impl DemoSet {
+    /// How the file at `path` was built (its `info`; Null when it has none)
+    /// without reading its rows.
+    pub fn read_info(path: &Path) -> Result<serde_json::Value> {
+        parse_info(super::npz::read_npz_member(path, "info")?, path)
+    }
+
     /// Writes the file; refuses to replace an existing one unless `overwrite`.
     pub fn save(&self, path: &Path, overwrite: bool) -> Result<()> {
         if path.exists() && !overwrite {
@@ -334,12 +350,7 @@ impl DemoSet {
         let params_s = string(take(&mut a, "env_params", path)?, "env_params", path)?;
         let env_params = serde_json::from_str(&params_s)
             .map_err(|e| Error::format(path, format!("env_params is not JSON: {e}")))?;
-        let info = match a.remove("info") {
-            Some(x) => {
-                serde_json::from_str(&string(x, "info", path)?).unwrap_or(serde_json::Value::Null)
-            }
-            None => serde_json::Value::Null,
-        };
+        let info = parse_info(a.remove("info"), path)?;
         let num_modes = i64s(take(&mut a, "num_modes", path)?, "num_modes", 1, path)?[0];
         if num_modes < 1 {
             return Err(Error::format(path, "num_modes must be at least 1"));

@@ -286,25 +286,65 @@ pub fn write_npz(path: &Path, arrays: &BTreeMap<String, Array>) -> Result<()> {
     crate::files::write_atomic(path, &buf)
 }
 
-/// Reads every array of an `.npz` file (stored, i.e. uncompressed, members).
-pub fn read_npz(path: &Path) -> Result<BTreeMap<String, Array>> {
+type Archive = zip::ZipArchive<std::io::BufReader<std::fs::File>>;
+
+/// Opens an `.npz` archive; also returns the file's length, the most any
+/// member can hold.
+fn open_npz(path: &Path) -> Result<(Archive, u64)> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
-    let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file))
+    let zip = zip::ZipArchive::new(std::io::BufReader::new(file))
         .map_err(|e| Error::format(path, format!("not an .npz (zip) file: {e}")))?;
+    Ok((zip, file_len))
+}
+
+/// Parses one member; its declared size can be corrupt: never reserve more
+/// than the file holds.
+fn read_member<R: Read>(
+    mut f: zip::read::ZipFile<'_, R>,
+    file_len: u64,
+    path: &Path,
+) -> Result<(String, Array)> {
+    let name = f.name().trim_end_matches(".npy").to_string();
+    let mut buf = Vec::with_capacity(f.size().min(file_len) as usize);
+    f.read_to_end(&mut buf).map_err(|e| Error::io(path, e))?;
+    let arr = Array::from_npy(&buf, &name).map_err(|m| Error::format(path, m))?;
+    Ok((name, arr))
+}
+
+const COMPRESSED: &str =
+    "compressed npz files are not supported; use numpy.savez, not savez_compressed";
+
+/// Reads every array of an `.npz` file (stored, i.e. uncompressed, members).
+pub fn read_npz(path: &Path) -> Result<BTreeMap<String, Array>> {
+    let (mut zip, file_len) = open_npz(path)?;
     let mut out = BTreeMap::new();
     for i in 0..zip.len() {
-        let mut f = zip.by_index(i).map_err(|e| {
-            Error::format(path, format!("cannot read member {i} (compressed npz files are not supported; use numpy.savez, not savez_compressed): {e}"))
+        let f = zip.by_index(i).map_err(|e| {
+            Error::format(path, format!("cannot read member {i} ({COMPRESSED}): {e}"))
         })?;
-        let name = f.name().trim_end_matches(".npy").to_string();
-        // The member's declared size can be corrupt: never reserve more than the file holds.
-        let mut buf = Vec::with_capacity(f.size().min(file_len) as usize);
-        f.read_to_end(&mut buf).map_err(|e| Error::io(path, e))?;
-        let arr = Array::from_npy(&buf, &name).map_err(|m| Error::format(path, m))?;
+        let (name, arr) = read_member(f, file_len, path)?;
         out.insert(name, arr);
     }
     Ok(out)
+}
+
+/// Reads one array of an `.npz` file (None: no member of that name) without
+/// reading the others: a demonstration file's `info` without its gigabyte
+/// of rows.
+pub fn read_npz_member(path: &Path, name: &str) -> Result<Option<Array>> {
+    let (mut zip, file_len) = open_npz(path)?;
+    let f = match zip.by_name(&format!("{name}.npy")) {
+        Ok(f) => f,
+        Err(zip::result::ZipError::FileNotFound) => return Ok(None),
+        Err(e) => {
+            return Err(Error::format(
+                path,
+                format!("cannot read member {name} ({COMPRESSED}): {e}"),
+            ))
+        }
+    };
+    read_member(f, file_len, path).map(|(_, a)| Some(a))
 }
 
 #[cfg(test)]
@@ -326,6 +366,8 @@ mod tests {
         m.insert("e".into(), Array::string("trajectory2d {\"x\": 1} µ"));
         write_npz(&p, &m).unwrap();
         assert_eq!(read_npz(&p).unwrap(), m);
+        assert_eq!(read_npz_member(&p, "e").unwrap().as_ref(), m.get("e"));
+        assert_eq!(read_npz_member(&p, "z").unwrap(), None);
     }
 
     #[test]

@@ -172,6 +172,13 @@ pub trait Expert: Send {
     /// is the env it acts in, after the step that gave `obs`: an expert
     /// trained with privileged inputs reads them there ([`Env::x_offset`]).
     fn act(&mut self, env: &dyn Env, obs: &[f32], mode: usize, rng: &mut Rng, action: &mut [f32]);
+
+    /// The folder a trained expert was loaded from (None: scripted). The
+    /// demonstrations it makes record it, so that an evaluation of an
+    /// imitator normalises against the experts it imitated.
+    fn source(&self) -> Option<&std::path::Path> {
+        None
+    }
 }
 
 /// The envs that need no native library.

@@ -894,6 +894,7 @@ pub struct PolicyExpert {
     /// Standard deviation of the Gaussian noise added to `tanh(mean)`.
     pub noise_std: f32,
     cache: MlpCache,
+    dir: std::path::PathBuf,
 }
 
 impl PolicyExpert {
@@ -908,6 +909,7 @@ impl PolicyExpert {
             input: Vec::new(),
             noise_std,
             cache: MlpCache::default(),
+            dir: dir.to_path_buf(),
         })
     }
 }
@@ -921,6 +923,10 @@ impl Expert for PolicyExpert {
         for (a, m) in action.iter_mut().zip(mean) {
             *a = demo_noise(crate::nn::fast_tanh(*m), self.noise_std, rng);
         }
+    }
+
+    fn source(&self) -> Option<&Path> {
+        Some(&self.dir)
     }
 }
 
