@@ -293,6 +293,10 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
         assert_eq!(seed_row.matches('|').count(), 10, "{seed_row}");
     }
     assert!(v.contains("### trajectory2d, per seed"), "{v}");
+    assert!(
+        v.contains("1 the experts of the demonstrations (scripted: "),
+        "{v}"
+    );
     // A variant's own demonstrations are named, and normalised against their
     // experts (on the 2D task the scripted ones, whatever the folder).
     assert!(
@@ -301,7 +305,7 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
     );
     assert!(
         v.contains(
-            "Variant `l20` is normalised against its own demonstrations' experts (elsewhere: "
+            "Variant `l20` is normalised against its own demonstrations' experts (scripted: "
         ),
         "{v}"
     );

@@ -348,8 +348,9 @@ fn env_head(
         refs = references(c, &cfg, env, ui)?;
         if let Some(r) = &refs {
             head.push_str(&format!(
-                "Normalised task reward: 0 is a uniform random policy (task reward {:.2}), 1 the experts of the demonstrations ({:.2}).\n\n",
+                "Normalised task reward: 0 is a uniform random policy (task reward {:.2}), 1 the experts of the demonstrations ({}: {:.2}).\n\n",
                 r.random.iter().sum::<f64>() / r.random.len() as f64,
+                r.experts,
                 r.expert.iter().sum::<f64>() / r.expert.len() as f64
             ));
         }
@@ -416,7 +417,7 @@ fn variant_references<'a>(
                 if let Some(r) = &r {
                     notes.push_str(&format!(
                         "Variant `{v}` is normalised against its own demonstrations' experts ({}: {:.2}).\n\n",
-                        experts_of(c).map_or("the env's".into(), |p| p.display().to_string()),
+                        r.experts,
                         r.expert.iter().sum::<f64>() / r.expert.len() as f64
                     ));
                 }

@@ -372,6 +372,10 @@ pub struct References {
     pub expert: Vec<f64>,
     /// Per-mode mean episode return of a uniform random policy in [-1, 1].
     pub random: Vec<f64>,
+    /// The experts' folder, or "scripted" (empty in files written before it
+    /// was recorded).
+    #[serde(default)]
+    pub experts: String,
 }
 
 impl References {
@@ -385,6 +389,9 @@ impl References {
     ) -> Result<Self> {
         let spec = env.spec().clone();
         let mut ex = crate::rl::expert::demonstrator(&spec, experts)?;
+        let source = ex
+            .source()
+            .map_or("scripted".into(), |d| d.display().to_string());
         let expert = mode_returns(
             env,
             &mut |e, o, m, r, a| ex.act(e, o, m, r, a),
@@ -400,7 +407,11 @@ impl References {
             episodes,
             seed,
         )?;
-        Ok(References { expert, random })
+        Ok(References {
+            expert,
+            random,
+            experts: source,
+        })
     }
 
     /// Per-mode normalised task reward of per-mode returns `per_mode`.
