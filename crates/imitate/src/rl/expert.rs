@@ -1147,6 +1147,7 @@ mod tests {
             input: Vec::new(),
             noise_std: 0.1,
             cache: MlpCache::default(),
+            dir: dir.path().to_path_buf(),
         };
         let t = crate::data::build::collect_expert(env.as_mut(), &mut ex, 2, 30, 5, 0);
         assert_eq!((t.len(), t.obs_dim), (30, 17));
