@@ -632,6 +632,15 @@ mod tests {
         }
     }
 
+    /// A negative `key` is refused, and the default (0) is not recorded in
+    /// `plain`'s parameters.
+    fn assert_balance_param_checked(key: &str, plain: &LocomotionConfig) {
+        let p = serde_json::json!({ key: -1.0 });
+        assert!(make("humanoid", Some(&p)).is_err(), "{key}");
+        let zero = serde_json::to_value(plain).unwrap();
+        assert!(zero.get(key).is_none(), "{zero}");
+    }
+
     /// The anchor costs the balance mode `anchor·|dx|` and no other mode
     /// anything; the shared reward never sees it.
     #[test]
@@ -642,10 +651,7 @@ mod tests {
             ..plain.clone()
         };
         assert_balance_cost(&c, 0.1, -0.4, 0.5 * 0.4);
-        let p = serde_json::json!({ "balance_anchor": -1.0 });
-        assert!(make("humanoid", Some(&p)).is_err());
-        let zero = serde_json::to_value(&plain).unwrap();
-        assert!(zero.get("balance_anchor").is_none(), "{zero}");
+        assert_balance_param_checked("balance_anchor", &plain);
     }
 
     /// The speed cost charges the balance mode `cost·min(|v_x|, 0.2)` either
@@ -660,10 +666,7 @@ mod tests {
         for (v, paid) in [(0.05, 0.5), (-0.05, 0.5), (-3.0, 2.0)] {
             assert_balance_cost(&c, v, 1.0, paid);
         }
-        let p = serde_json::json!({ "balance_speed_cost": -1.0 });
-        assert!(make("humanoid", Some(&p)).is_err());
-        let zero = serde_json::to_value(&plain).unwrap();
-        assert!(zero.get("balance_speed_cost").is_none(), "{zero}");
+        assert_balance_param_checked("balance_speed_cost", &plain);
     }
 
     /// The cap bounds the forward and backward modes' speed term from above

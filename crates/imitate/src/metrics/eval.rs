@@ -74,13 +74,7 @@ impl EvalConfig {
     pub fn validate(&self) -> Result<()> {
         crate::error::at_least("eval.steps_per_code", self.steps_per_code, 1)?;
         crate::error::at_least("eval.repeats", self.repeats, 1)?;
-        if !(self.action_noise >= 0.0 && self.action_noise.is_finite()) {
-            return Err(crate::error::Error::config(
-                "eval.action_noise",
-                format!("must be a finite value ≥ 0, got {}", self.action_noise),
-            ));
-        }
-        Ok(())
+        crate::error::non_negative("eval.action_noise", self.action_noise)
     }
 }
 
