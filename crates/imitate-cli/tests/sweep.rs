@@ -54,14 +54,30 @@ fn a_sweep_runs_every_cell_once_resumes_and_reports_failures() {
     // Nothing left to do.
     let (ok, log) = imitate(d, &["sweep", "s.toml", "--dir", "sw"]);
     assert!(ok && log.contains("4 already done, 0 to run"), "{log}");
+    // Records left "running" by sweeps that ended: one whose process is gone,
+    // one whose process (this test) is alive.
+    let mut st = status(d);
+    let mut gone = std::process::Command::new("true").spawn().unwrap();
+    gone.wait().unwrap();
+    let (dead, alive) = (
+        "trajectory2d/base/ess-infogail/s0",
+        "trajectory2d/base/ess-infogail/s1",
+    );
+    st["cells"][dead]["status"] = "running".into();
+    st["cells"][dead]["pid"] = gone.id().into();
+    st["cells"][alive]["status"] = "running".into();
+    st["cells"][alive]["pid"] = std::process::id().into();
+    std::fs::write(d.join("sw/sweep.json"), st.to_string()).unwrap();
     // A run of a part keeps the other cells' records, and a cell found done
     // keeps the record of the run that trained it.
     let (ok, log) = imitate(
         d,
         &["sweep", "s.toml", "--dir", "sw", "--cells", "*/gail/s1"],
     );
-    assert!(ok && log.contains("1 cells, 1 already done"), "{log}");
+    assert!(ok && log.contains("1 cell, 1 already done"), "{log}");
     let st = status(d);
+    assert_eq!(st["cells"][dead]["status"], "interrupted", "{st}");
+    assert_eq!(st["cells"][alive]["status"], "running", "{st}");
     assert_eq!(st["cells"].as_object().unwrap().len(), 4, "{st}");
     assert_eq!(
         st["cells"]["trajectory2d/base/ess-infogail/s0"]["attempts"], 1,

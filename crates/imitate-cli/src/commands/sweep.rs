@@ -157,9 +157,29 @@ fn spawn(args: &[String], log: &Path) -> Result<Child> {
         .context("starting a cell")
 }
 
+/// "1 cell", "3 cells".
+fn cells_count(n: usize) -> String {
+    if n == 1 {
+        "1 cell".to_string()
+    } else {
+        format!("{n} cells")
+    }
+}
+
+/// Whether process `pid` is alive on this machine; `None` where that cannot
+/// be told (no `/proc`).
+fn process_alive(pid: u64) -> Option<bool> {
+    Path::new("/proc/self")
+        .exists()
+        .then(|| Path::new("/proc").join(pid.to_string()).exists())
+}
+
 /// Writes `sweep.json`: this run's cells over the records already there, so
 /// a run of a part (`--cells`) keeps the other cells' records, and a cell
 /// found done keeps the attempts and seconds of the run that trained it.
+/// A running cell records the sweep's process id, so that a later sweep can
+/// mark it `interrupted` once that process is gone (a session that ended, a
+/// kill) instead of leaving it `running` for ever.
 fn write_status(dir: &Path, name: &str, status: &BTreeMap<String, CellStatus>) -> Result<()> {
     let path = dir.join("sweep.json");
     let mut cells: serde_json::Map<String, serde_json::Value> = std::fs::read_to_string(&path)
@@ -167,6 +187,14 @@ fn write_status(dir: &Path, name: &str, status: &BTreeMap<String, CellStatus>) -
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|v| v.get("cells").and_then(|c| c.as_object()).cloned())
         .unwrap_or_default();
+    for (id, old) in cells.iter_mut() {
+        let running = old.get("status").and_then(|v| v.as_str()) == Some("running");
+        let pid = old.get("pid").and_then(|v| v.as_u64());
+        let gone = pid.is_some_and(|p| process_alive(p) == Some(false));
+        if running && gone && !status.contains_key(id) {
+            old["status"] = "interrupted".into();
+        }
+    }
     for (id, s) in status {
         let was_done = cells
             .get(id)
@@ -174,7 +202,11 @@ fn write_status(dir: &Path, name: &str, status: &BTreeMap<String, CellStatus>) -
         if s.status == "done" && s.attempts == 0 && was_done {
             continue;
         }
-        cells.insert(id.clone(), serde_json::to_value(s)?);
+        let mut v = serde_json::to_value(s)?;
+        if s.status == "running" {
+            v["pid"] = std::process::id().into();
+        }
+        cells.insert(id.clone(), v);
     }
     let v = serde_json::json!({ "sweep": name, "cells": cells });
     imitate::files::write_atomic(&path, serde_json::to_string_pretty(&v)?.as_bytes())?;
@@ -284,8 +316,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         Engine::Ray => "on Ray".to_string(),
     };
     ui.info(format!(
-        "sweep {}: {total} cells, {skipped} already done, {} to run, {how} -> {}",
+        "sweep {}: {}, {skipped} already done, {} to run, {how} -> {}",
         spec.name,
+        cells_count(total),
         pending.len(),
         dir.display()
     ));
@@ -301,15 +334,21 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .collect();
     if !failed.is_empty() {
         anyhow::bail!(
-            "{} of {total} cells failed (details in {}):\n{}",
+            "{} of {} failed (details in {}):\n{}",
             failed.len(),
+            cells_count(total),
             dir.join("sweep.json").display(),
             failed.join("\n")
         );
     }
     ui.info(format!(
-        "sweep {}: all {total} cells done in {}",
+        "sweep {}: {} done in {}",
         spec.name,
+        if total == 1 {
+            "the cell".to_string()
+        } else {
+            format!("all {total} cells")
+        },
         dir.display()
     ));
     Ok(())
