@@ -187,11 +187,11 @@ fn write_status(dir: &Path, name: &str, status: &BTreeMap<String, CellStatus>) -
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|v| v.get("cells").and_then(|c| c.as_object()).cloned())
         .unwrap_or_default();
-    for (id, old) in cells.iter_mut() {
+    // This run's own cells are overwritten below.
+    for old in cells.values_mut() {
         let running = old.get("status").and_then(|v| v.as_str()) == Some("running");
         let pid = old.get("pid").and_then(|v| v.as_u64());
-        let gone = pid.is_some_and(|p| process_alive(p) == Some(false));
-        if running && gone && !status.contains_key(id) {
+        if running && pid.is_some_and(|p| process_alive(p) == Some(false)) {
             old["status"] = "interrupted".into();
         }
     }
