@@ -809,3 +809,42 @@ fn bf16_products_learn_what_f32_products_learn() {
     eprintln!("NMI ess-infogail at bf16 {nmi:?}");
     assert!(nmi.iter().sum::<f64>() / 2.0 > 0.6, "{nmi:?}");
 }
+
+/// `lr_anneal` brings the policy's rate from its set value down to `to` ×
+/// it by the last update, and `eval.final_repeats` makes the last
+/// evaluation longer than those along the way.
+#[test]
+fn rates_decay_to_their_end_value_and_the_last_evaluation_takes_its_repeats() {
+    let d = demos();
+    let mut clf = classifier(&d);
+    let mut cfg = tiny("ess-infogail", 0);
+    cfg.total_env_steps = 8 * cfg.ppo.batch_size();
+    cfg.set("ppo.kl_schedule.enabled", false).unwrap();
+    cfg.set("lr_anneal.from", 0.5).unwrap();
+    cfg.set("lr_anneal.to", 0.1).unwrap();
+    cfg.eval.every_env_steps = 4 * cfg.ppo.batch_size();
+    cfg.set("eval.final_repeats", 3).unwrap();
+    let (mut lrs, mut evals) = (Vec::new(), Vec::new());
+    train(&cfg, &make_env, &d, Some(&mut clf), None, &mut |p| {
+        lrs.push(p.record.ppo.policy_lr);
+        if let Some(e) = &p.record.eval {
+            evals.push(e.counts.iter().flatten().sum::<f64>());
+        }
+        Ok(())
+    })
+    .unwrap();
+    let lr = cfg.ppo.policy_lr;
+    assert_eq!(lrs.len(), 8);
+    assert!(lrs[..5].iter().all(|&x| x == lr), "{lrs:?}");
+    assert!(lrs.windows(2).all(|w| w[1] <= w[0]), "{lrs:?}");
+    // the last update: 7/8 of the way, 3/4 of the decay to 0.1
+    assert!((lrs[7] / lr - (1.0 - 0.9 * 0.75)).abs() < 1e-5, "{lrs:?}");
+    assert_eq!(evals.len(), 2, "{evals:?}");
+    assert_eq!(evals[1], 3.0 * evals[0], "{evals:?}");
+    // and a decay the KL schedule would fight is refused, naming the key
+    let e = cfg
+        .set("ppo.kl_schedule.enabled", true)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("lr_anneal.from") && e.contains("kl_schedule"), "{e}");
+}

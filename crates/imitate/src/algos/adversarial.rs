@@ -385,6 +385,14 @@ impl Trainer for AdversarialTrainer {
         ensure_finite("reward", it, "a policy reward", &self.ro.rewards)?;
         let t2 = Instant::now();
         let l = &mut self.learner;
+        let anneal = self.cfg.lr_anneal;
+        if anneal.enabled() {
+            let f = anneal.factor(it, self.cfg.iterations());
+            l.ppo.scale_lr(f);
+            if let Some((c, _)) = &mut self.cloning {
+                c.set_lr(self.cfg.bc_lr * f);
+            }
+        }
         l.ppo.prepare(&mut self.ro);
         let learn = l.method.as_ref().expect("adversarial learner").prior(it);
         let ppo = match (learn, self.prior.as_mut()) {

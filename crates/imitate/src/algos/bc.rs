@@ -191,6 +191,11 @@ impl Cloning {
         total / n_mb.max(1) as f32
     }
 
+    /// Sets the cloning's Adam rate (a [`crate::rl::ppo::LrAnneal`] moves it).
+    pub fn set_lr(&mut self, lr: f32) {
+        self.opt.config.lr = lr;
+    }
+
     /// `n` minibatches of rows drawn uniformly (with replacement; per group
     /// with [`Cloning::balanced`]); their mean
     /// squared error. Why: during an adversarial training (`TrainConfig::bc_steps`)

@@ -203,6 +203,11 @@ pub struct TrainConfig {
     /// `bc_steps`) takes its error in (see [`super::bc::BcLoss`]).
     #[serde(default)]
     pub bc_loss: super::bc::BcLoss,
+    /// Linear decay of the learning rates of the policy (PPO's and
+    /// `bc_steps`') and the value network over the last part of training
+    /// (see [`crate::rl::ppo::LrAnneal`]; default: none, the paper's).
+    #[serde(default)]
+    pub lr_anneal: crate::rl::ppo::LrAnneal,
     /// The method's settings: the fields of its config struct (see its module).
     pub method: Table,
     /// PPO settings.
@@ -316,6 +321,7 @@ impl TrainConfig {
             bc_balanced: false,
             bc_lr: default_bc_lr(),
             bc_loss: Default::default(),
+            lr_anneal: Default::default(),
             method: (super::entry(algo)?.defaults)(),
             ppo: PpoConfig::default(),
             eval: EvalConfig::default(),
@@ -400,6 +406,14 @@ impl TrainConfig {
         at_least("env_threads", self.env_threads, 1)?;
         positive("bc_lr", self.bc_lr as f64)?;
         self.ppo.validate()?;
+        self.lr_anneal.validate("lr_anneal")?;
+        if self.lr_anneal.enabled() && self.ppo.kl_schedule.enabled {
+            return Err(Error::config(
+                "lr_anneal.from",
+                "the learning rates cannot both decay and follow the KL schedule: \
+                 set ppo.kl_schedule.enabled = false",
+            ));
+        }
         self.eval.validate()?;
         self.classifier.validate()?;
         if let super::Algo::Adversarial(m) = super::build(self)? {

@@ -165,12 +165,13 @@ pub fn train_from(
         ) {
             let te = Instant::now();
             let l = trainer.learner();
+            let ecfg = if last { cfg.eval.last() } else { cfg.eval.clone() };
             rec.eval = Some(evaluate(
                 make_env,
                 &mut l.ppo.policy,
                 &l.latent,
                 clf,
-                &cfg.eval,
+                &ecfg,
                 child_seed(cfg.seed, 2),
                 None,
             )?);

@@ -39,6 +39,11 @@ pub struct EvalConfig {
     pub steps_per_code: usize,
     /// Independent repeats (the paper's 20); see `protocol` for how they combine.
     pub repeats: usize,
+    /// Repeats of a training run's last evaluation (0, the default: `repeats`).
+    /// Why: the final figure is the one reported, and on Humanoid 20 episodes
+    /// per code cannot tell a code that stands in 90% of its episodes from
+    /// one that stands in 70%; the evaluations along the way can stay cheap.
+    pub final_repeats: usize,
     /// Evaluate every this many env steps during training (0: only at the end).
     pub every_env_steps: usize,
     /// Draw the shifting variable ε from U(-1, 1) per episode, as in training.
@@ -61,6 +66,7 @@ impl Default for EvalConfig {
         EvalConfig {
             steps_per_code: 1000,
             repeats: 20,
+            final_repeats: 0,
             every_env_steps: 200_000,
             sample_eps: false,
             protocol: MetricProtocol::Paper,
@@ -70,6 +76,15 @@ impl Default for EvalConfig {
 }
 
 impl EvalConfig {
+    /// This config with the repeats of a run's last evaluation.
+    pub fn last(&self) -> EvalConfig {
+        let mut c = self.clone();
+        if self.final_repeats > 0 {
+            c.repeats = self.final_repeats;
+        }
+        c
+    }
+
     /// Checks ranges: `steps_per_code` and `repeats` ≥ 1, `action_noise` ≥ 0.
     pub fn validate(&self) -> Result<()> {
         crate::error::at_least("eval.steps_per_code", self.steps_per_code, 1)?;

@@ -50,6 +50,51 @@ impl Default for KlSchedule {
     }
 }
 
+/// Linear decay of the learning rates over the last part of a training run.
+/// Why: with constant rates the policy keeps moving until the last
+/// iteration, so a run's final evaluation is one draw from a wandering
+/// policy (on Humanoid the balance code's task reward swung 90-630 between
+/// the last four evaluations of one run); decaying the rates lets it settle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LrAnneal {
+    /// Fraction of the iterations after which the rates start to fall
+    /// (1, the default: never; 0: from the first iteration).
+    pub from: f32,
+    /// The rates at the end of training, as a fraction of the set ones.
+    pub to: f32,
+}
+
+impl Default for LrAnneal {
+    fn default() -> Self {
+        LrAnneal { from: 1.0, to: 0.0 }
+    }
+}
+
+impl LrAnneal {
+    /// Whether the rates ever change.
+    pub fn enabled(&self) -> bool {
+        self.from < 1.0
+    }
+
+    /// The factor on the set rates for the update of iteration `it` of
+    /// `iterations` (0-based): 1 up to `from`, then linear to `to` at the
+    /// end of the last iteration.
+    pub fn factor(&self, it: usize, iterations: usize) -> f32 {
+        let p = it as f32 / iterations.max(1) as f32;
+        if !self.enabled() || p <= self.from {
+            return 1.0;
+        }
+        1.0 - (1.0 - self.to) * (p - self.from) / (1.0 - self.from)
+    }
+
+    /// Checks ranges: both in [0, 1].
+    pub fn validate(&self, field: &str) -> Result<()> {
+        crate::error::within(&format!("{field}.from"), self.from as f64, 0.0, 1.0)?;
+        crate::error::within(&format!("{field}.to"), self.to as f64, 0.0, 1.0)
+    }
+}
+
 /// PPO hyper-parameters (defaults: the Ess-InfoGAIL authors' settings, except
 /// the env count, which is ours: they use one env).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -401,6 +446,15 @@ impl Ppo {
         stats
     }
 
+    /// Sets the policy's and the value's rates to `factor` × the config's
+    /// ([`LrAnneal::factor`]); the KL schedule must be off, as it moves them itself.
+    pub fn scale_lr(&mut self, factor: f32) {
+        let lr = self.config.policy_lr * factor;
+        self.pi_opt.config.lr = lr;
+        self.std_opt.config.lr = lr;
+        self.v_opt.config.lr = self.config.value_lr * factor;
+    }
+
     /// The current policy learning rate (moved by the KL schedule).
     pub fn policy_lr(&self) -> f32 {
         self.pi_opt.config.lr
@@ -464,5 +518,29 @@ pub fn gather<T: Copy>(src: &[T], w: usize, idx: &[usize], out: &mut Vec<T>) {
     out.clear();
     for &i in idx {
         out.extend_from_slice(&src[i * w..(i + 1) * w]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LrAnneal;
+
+    #[test]
+    fn anneal_holds_the_rate_then_falls_linearly_to_its_end_value() {
+        let a = LrAnneal { from: 0.5, to: 0.2 };
+        assert_eq!(a.factor(0, 10), 1.0);
+        assert_eq!(a.factor(5, 10), 1.0);
+        assert!((a.factor(7, 10) - (1.0 - 0.8 * 0.4)).abs() < 1e-6);
+        // the end of the last iteration would be `to`
+        assert!((a.factor(10, 10) - 0.2).abs() < 1e-6);
+        let off = LrAnneal::default();
+        assert!(!off.enabled());
+        assert_eq!(off.factor(9, 10), 1.0);
+        let all = LrAnneal { from: 0.0, to: 0.0 };
+        assert_eq!(all.factor(0, 4), 1.0);
+        assert_eq!(all.factor(2, 4), 0.5);
+        assert!(LrAnneal { from: 1.5, to: 0.0 }.validate("lr_anneal").is_err());
+        let e = LrAnneal { from: 0.5, to: -1.0 }.validate("lr_anneal");
+        assert!(e.unwrap_err().to_string().contains("lr_anneal.to"));
     }
 }
