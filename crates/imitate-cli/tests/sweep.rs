@@ -260,7 +260,7 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
     let spec = SPEC
         .replace(r#"methods = ["gail", "ess-infogail"]"#, r#"methods = ["ess-infogail"]"#)
         .replace("seeds = [0, 1]", "seeds = [0]")
-        + "\n[[variant]]\nname = \"l5\"\ndemos = { label_fraction = 0.05 }\n\n[[variant]]\nname = \"l20\"\ndemos = { label_fraction = 0.2, experts = \"elsewhere\" }\nset = { total_env_steps = 2880 }\n";
+        + "\n[[variant]]\nname = \"l5\"\ndemos = { label_fraction = 0.05 }\n\n[[variant]]\nname = \"l20\"\ndemos = { label_fraction = 0.2, experts = \"elsewhere\" }\nset = { total_env_steps = 2880, \"eval.final_repeats\" = 2 }\n";
     std::fs::write(d.join("f.toml"), spec).unwrap();
     let (ok, log) = imitate(d, &["sweep", "f.toml", "--dir", "f", "--jobs", "2"]);
     assert!(ok, "{log}");
@@ -325,9 +325,13 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
         ),
         "{v}"
     );
-    // A variant's own budget is named beside the sweep's.
+    // A variant's own budget and last evaluation are named beside the sweep's.
     assert!(
         v.contains("4800 env steps per run, variant l20: 2880;"),
+        "{v}"
+    );
+    assert!(
+        v.contains("the last evaluation over 1 repeats of 120 steps per code, variant l20: 2 repeats."),
         "{v}"
     );
     // Table 2: a row per imbalance and method, beside the paper's figures.

@@ -319,30 +319,36 @@ fn env_head(
         let run = imitate::experiment::RunDir::open(&c.dir)?;
         let cfg = imitate::algos::TrainConfig::from_run(&run)?;
         let d = &c.demo_params;
-        // A variant may set its own budget; name those beside the first cell's.
-        let mut other = std::collections::BTreeMap::new();
+        // A variant may set its own budget and last evaluation; name those
+        // beside the first cell's.
+        let repeats = cfg.eval.last().repeats;
+        let (mut other, mut other_repeats) = (BTreeMap::new(), BTreeMap::new());
         for c in &done[1..] {
-            let steps =
-                imitate::algos::TrainConfig::from_run(&imitate::experiment::RunDir::open(&c.dir)?)?
-                    .total_env_steps;
-            if steps != cfg.total_env_steps {
-                other.insert(c.variant.as_str(), steps);
+            let ci =
+                imitate::algos::TrainConfig::from_run(&imitate::experiment::RunDir::open(&c.dir)?)?;
+            if ci.total_env_steps != cfg.total_env_steps {
+                other.insert(c.variant.as_str(), ci.total_env_steps);
+            }
+            if ci.eval.last().repeats != repeats {
+                other_repeats.insert(c.variant.as_str(), ci.eval.last().repeats);
             }
         }
-        let others: String = other
-            .iter()
-            .map(|(v, n)| format!(", variant {v}: {n}"))
-            .collect();
+        let beside = |m: &BTreeMap<&str, usize>, unit: &str| -> String {
+            m.iter()
+                .map(|(v, n)| format!(", variant {v}: {n}{unit}"))
+                .collect()
+        };
+        let (others, others_repeats) = (beside(&other, ""), beside(&other_repeats, " repeats"));
         head.push_str(&format!(
             "{} env steps per run{others}; demonstrations: imbalance {}, labeled fraction {}; \
-             metric protocol `{}` over {} repeats of {} steps per code.\n\n",
+             metric protocol `{}`, the last evaluation over {} repeats of {} steps per code{others_repeats}.\n\n",
             cfg.total_env_steps,
             d.imbalance.map_or("default".into(), |v| v.to_string()),
             d.label_fraction.map_or("default".into(), |v| v.to_string()),
             serde_json::to_value(cfg.eval.protocol)?
                 .as_str()
                 .unwrap_or("?"),
-            cfg.eval.repeats,
+            repeats,
             cfg.eval.steps_per_code
         ));
         refs = references(c, &cfg, env, ui)?;
