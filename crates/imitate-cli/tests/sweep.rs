@@ -331,7 +331,9 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
         "{v}"
     );
     assert!(
-        v.contains("the last evaluation over 1 repeats of 120 steps per code, variant l20: 2 repeats."),
+        v.contains(
+            "the last evaluation over 1 repeats of 120 steps per code, variant l20: 2 repeats."
+        ),
         "{v}"
     );
     // Table 2: a row per imbalance and method, beside the paper's figures.

@@ -846,5 +846,8 @@ fn rates_decay_to_their_end_value_and_the_last_evaluation_takes_its_repeats() {
         .set("ppo.kl_schedule.enabled", true)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("lr_anneal.from") && e.contains("kl_schedule"), "{e}");
+    assert!(
+        e.contains("lr_anneal.from") && e.contains("kl_schedule"),
+        "{e}"
+    );
 }

@@ -165,7 +165,11 @@ pub fn train_from(
         ) {
             let te = Instant::now();
             let l = trainer.learner();
-            let ecfg = if last { cfg.eval.last() } else { cfg.eval.clone() };
+            let ecfg = if last {
+                cfg.eval.last()
+            } else {
+                cfg.eval.clone()
+            };
             rec.eval = Some(evaluate(
                 make_env,
                 &mut l.ppo.policy,

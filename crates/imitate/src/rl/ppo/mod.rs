@@ -50,11 +50,13 @@ impl Default for KlSchedule {
     }
 }
 
-/// Linear decay of the learning rates over the last part of a training run.
-/// Why: with constant rates the policy keeps moving until the last
-/// iteration, so a run's final evaluation is one draw from a wandering
-/// policy (on Humanoid the balance code's task reward swung 90-630 between
-/// the last four evaluations of one run); decaying the rates lets it settle.
+/// Linear decay of the learning rates over the last part of a training run
+/// (adversarial methods; `bc` keeps its rate). Why: with constant rates the
+/// policy keeps moving until the last iteration, so a run's final
+/// evaluation is one draw from a wandering policy (on Humanoid a run's mean
+/// task reward differed by up to 625 between its last four evaluations).
+/// Measured there, a decay over the second half narrowed that spread but did
+/// not make the rare balance code stand more often (README, Humanoid).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LrAnneal {
@@ -539,8 +541,14 @@ mod tests {
         let all = LrAnneal { from: 0.0, to: 0.0 };
         assert_eq!(all.factor(0, 4), 1.0);
         assert_eq!(all.factor(2, 4), 0.5);
-        assert!(LrAnneal { from: 1.5, to: 0.0 }.validate("lr_anneal").is_err());
-        let e = LrAnneal { from: 0.5, to: -1.0 }.validate("lr_anneal");
+        assert!(LrAnneal { from: 1.5, to: 0.0 }
+            .validate("lr_anneal")
+            .is_err());
+        let e = LrAnneal {
+            from: 0.5,
+            to: -1.0,
+        }
+        .validate("lr_anneal");
         assert!(e.unwrap_err().to_string().contains("lr_anneal.to"));
     }
 }
