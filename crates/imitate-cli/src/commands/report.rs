@@ -321,7 +321,7 @@ fn env_head(
         let d = &c.demo_params;
         // A variant may set its own budget and last evaluation; name those
         // beside the first cell's.
-        let repeats = cfg.eval.last().repeats;
+        let repeats = cfg.eval.last_repeats();
         let (mut other, mut other_repeats) = (BTreeMap::new(), BTreeMap::new());
         for c in &done[1..] {
             let ci =
@@ -329,8 +329,8 @@ fn env_head(
             if ci.total_env_steps != cfg.total_env_steps {
                 other.insert(c.variant.as_str(), ci.total_env_steps);
             }
-            if ci.eval.last().repeats != repeats {
-                other_repeats.insert(c.variant.as_str(), ci.eval.last().repeats);
+            if ci.eval.last_repeats() != repeats {
+                other_repeats.insert(c.variant.as_str(), ci.eval.last_repeats());
             }
         }
         let beside = |m: &BTreeMap<&str, usize>, unit: &str| -> String {

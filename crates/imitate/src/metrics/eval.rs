@@ -76,13 +76,21 @@ impl Default for EvalConfig {
 }
 
 impl EvalConfig {
+    /// The repeats of a run's last evaluation.
+    pub fn last_repeats(&self) -> usize {
+        if self.final_repeats > 0 {
+            self.final_repeats
+        } else {
+            self.repeats
+        }
+    }
+
     /// This config with the repeats of a run's last evaluation.
     pub fn last(&self) -> EvalConfig {
-        let mut c = self.clone();
-        if self.final_repeats > 0 {
-            c.repeats = self.final_repeats;
+        EvalConfig {
+            repeats: self.last_repeats(),
+            ..self.clone()
         }
-        c
     }
 
     /// Checks ranges: `steps_per_code` and `repeats` ≥ 1, `action_noise` ≥ 0.
