@@ -23,6 +23,8 @@ fn demos_train_eval_round_trip() {
 
     let mut args = vec!["train", "--demos", "d.npz", "--out", "run", "-q"];
     args.extend_from_slice(&tiny());
+    // The last evaluation over 2 repeats, the earlier ones over 1.
+    args.extend_from_slice(&["--set", "eval.final_repeats=2"]);
     let (ok, log) = imitate(d, &args);
     assert!(ok, "{log}");
     for f in [
@@ -46,7 +48,9 @@ fn demos_train_eval_round_trip() {
     let (ok, log) = imitate(d, &args);
     assert!(!ok && log.contains("already exists"), "{log}");
 
-    let (ok, log) = imitate(d, &["eval", "run"]);
+    // One repeat: the export (the first repeat's rows) then holds every
+    // counted row.
+    let (ok, log) = imitate(d, &["eval", "run", "--repeats", "1"]);
     assert!(ok, "{log}");
     let ex = imitate::data::npz::read_npz(&d.join("run/eval_rollouts.npz")).unwrap();
     for k in ["obs", "actions", "latent", "position", "code", "predicted"] {
@@ -79,6 +83,7 @@ fn demos_train_eval_round_trip() {
     );
     let saved: Vec<Vec<f64>> = serde_json::from_value(eval["counts"].clone()).unwrap();
     assert_eq!(counts, saved);
+
     // The normalised task reward per mode: 0 a random policy, 1 the experts.
     let norm: Vec<f64> =
         serde_json::from_value(eval["normalized_task_reward_per_mode"].clone()).unwrap();
@@ -98,6 +103,19 @@ fn demos_train_eval_round_trip() {
         "{nmi} vs {}",
         eval["nmi"]
     );
+
+    // Without --repeats, `eval` reruns the summary's protocol: its last
+    // evaluation's 2 repeats of 120 steps for each of the 4 codes.
+    let (ok, log) = imitate(d, &["eval", "run", "--force"]);
+    assert!(ok, "{log}");
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("run/eval.json")).unwrap()).unwrap();
+    let total = |c: &serde_json::Value| -> f64 {
+        let c: Vec<Vec<f64>> = serde_json::from_value(c.clone()).unwrap();
+        c.iter().flatten().sum()
+    };
+    assert_eq!(total(&eval["counts"]), 960.0, "{eval}");
+    assert_eq!(total(&summary["eval"]["counts"]), 960.0, "{summary}");
 
     let (ok, log) = imitate(d, &["plot", "run"]);
     assert!(ok, "{log}");

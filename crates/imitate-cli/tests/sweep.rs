@@ -332,7 +332,7 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
     );
     assert!(
         v.contains(
-            "the last evaluation over 1 repeats of 120 steps per code, variant l20: 2 repeats."
+            "the last evaluation over 1 repeat of 120 steps per code, variant l20: 2 repeats."
         ),
         "{v}"
     );

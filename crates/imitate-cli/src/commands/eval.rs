@@ -15,13 +15,15 @@ pub struct Args {
     /// Checkpoint name in RUN_DIR/checkpoints (without .safetensors).
     #[arg(long, default_value = "final")]
     pub checkpoint: String,
-    /// Repeats (default: the run's eval.repeats).
+    /// Repeats (default: those of the run's last evaluation, the one its
+    /// summary reports: eval.final_repeats, else eval.repeats).
     #[arg(long)]
     pub repeats: Option<usize>,
     /// Seed of the evaluation rollouts.
     #[arg(long, default_value_t = 12345)]
     pub seed: u64,
-    /// Where to export the evaluation rollouts (default RUN_DIR/eval_rollouts.npz).
+    /// Where to export the first repeat's evaluation rollouts (default
+    /// RUN_DIR/eval_rollouts.npz).
     #[arg(long)]
     pub export: Option<PathBuf>,
     /// Add N(0, SIGMA²) to every action after the policy, clipped to ±1, as
@@ -62,7 +64,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     for p in [&export, &json] {
         ensure_free(p, a.force)?;
     }
-    let mut ecfg = cfg.eval.clone();
+    // The protocol of the summary's evaluation, so a rerun is comparable.
+    let mut ecfg = cfg.eval.last();
     if let Some(r) = a.repeats {
         ecfg.repeats = r;
     }

@@ -333,22 +333,27 @@ fn env_head(
                 other_repeats.insert(c.variant.as_str(), ci.eval.last_repeats());
             }
         }
-        let beside = |m: &BTreeMap<&str, usize>, unit: &str| -> String {
+        let repeat_s = |n: usize| match n {
+            1 => "1 repeat".to_string(),
+            n => format!("{n} repeats"),
+        };
+        let beside = |m: &BTreeMap<&str, usize>, show: &dyn Fn(usize) -> String| -> String {
             m.iter()
-                .map(|(v, n)| format!(", variant {v}: {n}{unit}"))
+                .map(|(v, &n)| format!(", variant {v}: {}", show(n)))
                 .collect()
         };
-        let (others, others_repeats) = (beside(&other, ""), beside(&other_repeats, " repeats"));
+        let others = beside(&other, &|n| n.to_string());
+        let others_repeats = beside(&other_repeats, &repeat_s);
         head.push_str(&format!(
             "{} env steps per run{others}; demonstrations: imbalance {}, labeled fraction {}; \
-             metric protocol `{}`, the last evaluation over {} repeats of {} steps per code{others_repeats}.\n\n",
+             metric protocol `{}`, the last evaluation over {} of {} steps per code{others_repeats}.\n\n",
             cfg.total_env_steps,
             d.imbalance.map_or("default".into(), |v| v.to_string()),
             d.label_fraction.map_or("default".into(), |v| v.to_string()),
             serde_json::to_value(cfg.eval.protocol)?
                 .as_str()
                 .unwrap_or("?"),
-            repeats,
+            repeat_s(repeats),
             cfg.eval.steps_per_code
         ));
         refs = references(c, &cfg, env, ui)?;

@@ -133,8 +133,9 @@ pub struct EvalResult {
 
 /// The evaluation rollouts, for export.
 ///
-/// [`EvalRollouts::save`] writes them as `.npz` (numpy's format): the rows of
-/// every code, concatenated code by code, each code's rows time-major
+/// Only the first repeat is kept (60 repeats of Humanoid would be about
+/// 0.5 GB). [`EvalRollouts::save`] writes them as `.npz` (numpy's format): the
+/// rows of every code, concatenated code by code, each code's rows time-major
 /// (row `t·n_envs + i` is step `t` of env `i`). `n` rows in all:
 ///
 /// | key | dtype | shape | meaning |
@@ -152,8 +153,8 @@ pub struct EvalResult {
 /// | `n_envs` | i64 | `[1]` | envs per code |
 /// | `env_id` | str | – | the env's registry name |
 ///
-/// `counts[j][y]` of the evaluation is the number of rows with `code = j`
-/// and `predicted = y`, summed over repeats.
+/// With one repeat, `counts[j][y]` of the evaluation is the number of rows
+/// with `code = j` and `predicted = y` (with more, it sums every repeat's).
 #[derive(Clone, Debug, Default)]
 pub struct EvalRollouts {
     /// Per code: the rollout buffer (obs, actions, latent, eval rewards ...).
