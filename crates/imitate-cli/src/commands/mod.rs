@@ -49,6 +49,14 @@ pub fn report_classifier(c: &imitate::metrics::BehaviourClassifier, secs: f64, u
     ));
 }
 
+/// "1 cell", "3 cells": `n` and `noun`, plural by an `s`.
+pub fn count(n: usize, noun: &str) -> String {
+    match n {
+        1 => format!("1 {noun}"),
+        n => format!("{n} {noun}s"),
+    }
+}
+
 /// Per-mode task reward, episode length and share of full-length episodes of
 /// an evaluation, rounded, for messages.
 pub fn per_mode(e: &imitate::metrics::EvalResult) -> String {

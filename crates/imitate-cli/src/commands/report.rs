@@ -333,17 +333,13 @@ fn env_head(
                 other_repeats.insert(c.variant.as_str(), ci.eval.last_repeats());
             }
         }
-        let repeat_s = |n: usize| match n {
-            1 => "1 repeat".to_string(),
-            n => format!("{n} repeats"),
-        };
         let beside = |m: &BTreeMap<&str, usize>, show: &dyn Fn(usize) -> String| -> String {
             m.iter()
                 .map(|(v, &n)| format!(", variant {v}: {}", show(n)))
                 .collect()
         };
         let others = beside(&other, &|n| n.to_string());
-        let others_repeats = beside(&other_repeats, &repeat_s);
+        let others_repeats = beside(&other_repeats, &|n| super::count(n, "repeat"));
         head.push_str(&format!(
             "{} env steps per run{others}; demonstrations: imbalance {}, labeled fraction {}; \
              metric protocol `{}`, the last evaluation over {} of {} steps per code{others_repeats}.\n\n",
@@ -353,7 +349,7 @@ fn env_head(
             serde_json::to_value(cfg.eval.protocol)?
                 .as_str()
                 .unwrap_or("?"),
-            repeat_s(repeats),
+            super::count(repeats, "repeat"),
             cfg.eval.steps_per_code
         ));
         refs = references(c, &cfg, env, ui)?;

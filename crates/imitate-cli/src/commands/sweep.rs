@@ -157,15 +157,6 @@ fn spawn(args: &[String], log: &Path) -> Result<Child> {
         .context("starting a cell")
 }
 
-/// "1 cell", "3 cells".
-fn cells_count(n: usize) -> String {
-    if n == 1 {
-        "1 cell".to_string()
-    } else {
-        format!("{n} cells")
-    }
-}
-
 /// Whether process `pid` is alive on this machine; `None` where that cannot
 /// be told (no `/proc`).
 fn process_alive(pid: u64) -> Option<bool> {
@@ -318,7 +309,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
     ui.info(format!(
         "sweep {}: {}, {skipped} already done, {} to run, {how} -> {}",
         spec.name,
-        cells_count(total),
+        super::count(total, "cell"),
         pending.len(),
         dir.display()
     ));
@@ -336,7 +327,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         anyhow::bail!(
             "{} of {} failed (details in {}):\n{}",
             failed.len(),
-            cells_count(total),
+            super::count(total, "cell"),
             dir.join("sweep.json").display(),
             failed.join("\n")
         );
