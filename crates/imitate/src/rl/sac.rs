@@ -739,7 +739,9 @@ pub fn train_sac(
             ));
         }
         if first == total_steps {
-            // Nothing left to train: the caller finishes with this policy.
+            // Nothing left to train: the caller finishes with this policy,
+            // and gets the point's own report (its last training episodes).
+            on_progress(&progress(first, &returns, SacStats::default()));
             return Ok(sac);
         }
         let mark: Option<super::replay::ReplayMark> = st.get_json("sac.replay").ok();
@@ -814,16 +816,21 @@ pub fn train_sac(
             }
         }
         if (t + 1) % 1000 == 0 || t + 1 == total_steps {
-            let tail = &returns[returns.len().saturating_sub(10)..];
-            on_progress(&SacProgress {
-                env_steps: t + 1,
-                episodes: returns.len(),
-                mean_return: tail.iter().sum::<f64>() / tail.len().max(1) as f64,
-                stats,
-            });
+            on_progress(&progress(t + 1, &returns, stats));
         }
     }
     Ok(sac)
+}
+
+/// The report after `env_steps` steps: the mean of the last ten finished episodes' returns.
+fn progress(env_steps: usize, returns: &[f64], stats: SacStats) -> SacProgress {
+    let tail = &returns[returns.len().saturating_sub(10)..];
+    SacProgress {
+        env_steps,
+        episodes: returns.len(),
+        mean_return: tail.iter().sum::<f64>() / tail.len().max(1) as f64,
+        stats,
+    }
 }
 
 #[cfg(test)]
@@ -1104,6 +1111,25 @@ mod tests {
             err.to_string().contains("resume point is at env step 1500"),
             "{err}"
         );
+        // A budget of the point's own steps trains nothing but still reports
+        // the point's last episodes (the expert record's training figure).
+        let mut none = |_: crate::nn::TensorStore| Ok(());
+        let resume = SacResume {
+            from: Some(st),
+            write: &mut none,
+            replay_file: None,
+        };
+        let mut reports = Vec::new();
+        let on = &mut |p: &SacProgress| reports.push((p.env_steps, p.episodes, p.mean_return));
+        train_sac(&mut env, 0, &cfg, 1500, 1, 1.0, on, Some(resume)).unwrap();
+        let returns: Vec<f64> = st.get_json("sac.returns").unwrap();
+        assert!(!returns.is_empty());
+        assert_eq!(reports.len(), 1);
+        let (steps, episodes, mean) = reports[0];
+        assert_eq!((steps, episodes), (1500, returns.len()));
+        let tail = &returns[returns.len().saturating_sub(10)..];
+        assert_eq!(mean, tail.iter().sum::<f64>() / tail.len() as f64);
+        assert!(mean != 0.0);
     }
 
     /// With `sac.keep_replay`, a resume takes the buffer back from its file
