@@ -336,6 +336,21 @@ fn the_papers_figures_are_drawn_from_a_sweep() {
         ),
         "{v}"
     );
+    // A part of the sweep: only the variants with a matching cell, and the
+    // command that made it, so the page can be regenerated.
+    let (ok, v) = imitate(d, &["report", "--variants", "f", "--cells", "*/l20/*"]);
+    assert!(ok, "{v}");
+    assert!(v.contains("| l20 · ess-infogail | 1/1 |"), "{v}");
+    assert!(!v.contains("| l5 · "), "{v}");
+    assert!(
+        v.contains("`imitate report --variants f --cells '*/l20/*'` (1 cells"),
+        "{v}"
+    );
+    let (ok, log) = imitate(d, &["report", "--variants", "f", "--cells", "*/l7/*"]);
+    assert!(
+        !ok && log.contains("no cell of f matches --cells */l7/*"),
+        "{log}"
+    );
     // Table 2: a row per imbalance and method, beside the paper's figures.
     let spec = SPEC.replace(r#"methods = ["gail", "ess-infogail"]"#, r#"methods = ["infogail", "ess-infogail"]"#)
         .replace("seeds = [0, 1]", "seeds = [0]")
