@@ -29,6 +29,7 @@ import argparse
 
 import mujoco
 import numpy as np
+from pusher_ik import hill_climb
 
 XML = "crates/imitate-mujoco/assets/pusher_v5.xml"
 OBJECT_SLIDE = [0.0, -0.2]  # (y, x) of the object's slide joints: start (0.25, -0.05)
@@ -123,15 +124,8 @@ def fewest_reach_steps(rng):
 
     fewest = None
     for _ in range(40):
-        q, step = rng.uniform(lo, hi), 0.3
-        err = np.linalg.norm(at(q) - target)
-        for _ in range(2000):
-            q2 = np.clip(q + rng.normal(0, step, 7), lo, hi)
-            e2 = np.linalg.norm(at(q2) - target)
-            if e2 < err:
-                q, err = q2, e2
-            else:
-                step = max(0.002, step * 0.998)
+        dist = lambda q: np.linalg.norm(at(q) - target)  # noqa: E731
+        q, err = hill_climb(dist, rng.uniform(lo, hi), lo, hi, rng, 0.3, 2000)
         if err > 0.01:
             continue
         for kp in [50.0, 200.0]:

@@ -19,6 +19,7 @@ import sys
 
 import mujoco
 import numpy as np
+from pusher_ik import hill_climb
 
 if len(sys.argv) > 1:
     demos = np.load(sys.argv[1])
@@ -63,14 +64,8 @@ def ik(target, q0):
     best = None
     starts = [q0] if q0 is not None else [rng.uniform(lo, hi) for _ in range(30)]
     for q in starts:
-        v, step = np.linalg.norm(tip_at(q) - target), 0.05 if q0 is not None else 0.3
-        for _ in range(1500):
-            q2 = np.clip(q + rng.normal(0, step, 7), lo, hi)
-            v2 = np.linalg.norm(tip_at(q2) - target)
-            if v2 < v:
-                q, v = q2, v2
-            else:
-                step = max(0.002, step * 0.998)
+        dist = lambda q: np.linalg.norm(tip_at(q) - target)  # noqa: E731
+        q, v = hill_climb(dist, q, lo, hi, rng, 0.05 if q0 is not None else 0.3, 1500)
         if best is None or v < best[1]:
             best = (q, v)
     return best

@@ -10,6 +10,7 @@ held within 3 cm of the object's height.
 """
 import mujoco
 import numpy as np
+from pusher_ik import hill_climb
 
 XML = "crates/imitate-mujoco/assets/pusher_v5.xml"
 # env/mujoco.rs PusherConfig: goal k's (slide y, slide x) from the goal body's
@@ -35,15 +36,8 @@ def cost(q, x, y):
 def closest(x, y, starts=20, steps=1000):
     best = np.inf
     for _ in range(starts):
-        q = rng.uniform(lo, hi)
-        v, step = cost(q, x, y), 0.5
-        for _ in range(steps):
-            q2 = np.clip(q + rng.normal(0, step, 7), lo, hi)
-            v2 = cost(q2, x, y)
-            if v2 < v:
-                q, v = q2, v2
-            else:
-                step = max(0.01, step * 0.999)
+        c = lambda q: cost(q, x, y)  # noqa: E731
+        q, v = hill_climb(c, rng.uniform(lo, hi), lo, hi, rng, 0.5, steps, 0.01, 0.999)
         best = min(best, v)
     return best
 
