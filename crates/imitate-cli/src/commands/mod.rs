@@ -12,6 +12,26 @@ pub mod train;
 
 use anyhow::Result;
 
+/// `--cells` of sweep and report: keeps the cells whose id matches one of the
+/// glob patterns `only` (every cell when there is none); none left is an
+/// error naming `of`, the sweep the cells came from.
+pub fn select_cells(
+    cells: &mut Vec<imitate::sweep::Cell>,
+    only: &[String],
+    of: &std::path::Path,
+) -> Result<()> {
+    if !only.is_empty() {
+        cells.retain(|c| only.iter().any(|p| c.matches(p)));
+        anyhow::ensure!(
+            !cells.is_empty(),
+            "no cell of {} matches --cells {}",
+            of.display(),
+            only.join(" ")
+        );
+    }
+    Ok(())
+}
+
 /// `imitate list`.
 pub fn list() -> Result<()> {
     let mut s = String::from("environments:\n");

@@ -449,18 +449,10 @@ fn variants(a: &Args, dir: &std::path::Path, ui: &Ui) -> Result<()> {
     let spec = imitate::sweep::SweepSpec::load(&dir.join("spec.toml"))
         .with_context(|| format!("{} is not a sweep directory", dir.display()))?;
     let mut cells = spec.cells(dir);
+    super::select_cells(&mut cells, &a.only, dir)?;
     let mut command = format!("imitate report --variants {}", dir.display());
-    if !a.only.is_empty() {
-        cells.retain(|c| a.only.iter().any(|p| c.matches(p)));
-        anyhow::ensure!(
-            !cells.is_empty(),
-            "no cell of {} matches --cells {}",
-            dir.display(),
-            a.only.join(" ")
-        );
-        for p in &a.only {
-            command.push_str(&format!(" --cells '{p}'"));
-        }
+    for p in &a.only {
+        command.push_str(&format!(" --cells '{p}'"));
     }
     let mut md = format!(
         "# Variants of the sweep `{}`\n\n\

@@ -212,15 +212,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("experiments/results").join(&spec.name));
     let mut cells = spec.cells(&dir);
-    if !a.only.is_empty() {
-        cells.retain(|c| a.only.iter().any(|p| c.matches(p)));
-        anyhow::ensure!(
-            !cells.is_empty(),
-            "no cell of {} matches --cells {}",
-            a.spec.display(),
-            a.only.join(" ")
-        );
-    }
+    super::select_cells(&mut cells, &a.only, &a.spec)?;
     if a.dry_run {
         for c in &cells {
             let what = if c.is_done() {
