@@ -122,9 +122,11 @@ def fewest_reach_steps(rng):
         mujoco.mj_kinematics(m, d)
         return d.xpos[wrist].copy()
 
+    def dist(q):
+        return np.linalg.norm(at(q) - target)
+
     fewest = None
     for _ in range(40):
-        dist = lambda q: np.linalg.norm(at(q) - target)  # noqa: E731
         q, err = hill_climb(dist, rng.uniform(lo, hi), lo, hi, rng, 0.3, 2000)
         if err > 0.01:
             continue

@@ -63,8 +63,10 @@ def ik(target, q0):
     ranges, from `q0` (or from 30 random starts when there is none)."""
     best = None
     starts = [q0] if q0 is not None else [rng.uniform(lo, hi) for _ in range(30)]
+    def dist(q):
+        return np.linalg.norm(tip_at(q) - target)
+
     for q in starts:
-        dist = lambda q: np.linalg.norm(tip_at(q) - target)  # noqa: E731
         q, v = hill_climb(dist, q, lo, hi, rng, 0.05 if q0 is not None else 0.3, 1500)
         if best is None or v < best[1]:
             best = (q, v)
