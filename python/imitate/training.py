@@ -25,9 +25,10 @@ def methods() -> dict[str, str]:
     return dict(_imitate.method_names())
 
 
-def default_config(algo: str = "ess-infogail") -> dict:
-    """The full default config of ``algo`` (what a run's config.toml holds)."""
-    return tomllib.loads(_imitate.default_config(algo))
+def default_config(algo: str = "ess-infogail", preset: str | None = None) -> dict:
+    """The full default config of ``algo`` from ``preset`` (default: the
+    paper's), as a run's config.toml holds it."""
+    return tomllib.loads(_imitate.default_config(algo, preset))
 
 
 class Run:
@@ -78,7 +79,8 @@ def _printer(out: Path) -> Callable[[dict], None]:
 
 
 def train(algo: str = "ess-infogail", env: Any = "trajectory2d", demos: Any = None, *,
-          config: dict | None = None, out: str | os.PathLike | None = None, seed: int | None = None,
+          config: dict | None = None, preset: str | None = None,
+          out: str | os.PathLike | None = None, seed: int | None = None,
           env_steps: int | None = None, force: bool = False, evaluate: bool | None = None,
           max_episode_steps: int | None = None,
           progress: bool | Callable[[dict], None] = True) -> Run:
@@ -91,6 +93,9 @@ def train(algo: str = "ess-infogail", env: Any = "trajectory2d", demos: Any = No
       built by the env's experts, as ``imitate train`` does without ``--demos``).
     - ``config``: overrides of the run's config, nested (``{"ppo": {"n_envs": 8}}``)
       or dotted (``{"ppo.n_envs": 8}``), checked as strictly as ``--set``.
+    - ``preset``: the settings to start from, under ``config``: ``"paper"`` (the
+      default: the paper's protocol exactly) or ``"recommended"``, as ``imitate
+      train --preset``.
     - ``out``: the run directory (default ``runs/ALGO-ENV-sSEED``); an existing
       non-empty one only with ``force=True``.
     - ``evaluate``: train the behaviour classifier and evaluate NMI / ENT / task
@@ -99,6 +104,8 @@ def train(algo: str = "ess-infogail", env: Any = "trajectory2d", demos: Any = No
       iteration's metrics row (a dict); raising in it stops the run.
     """
     cfg = dict(config or {})
+    if preset is not None:
+        cfg["preset"] = preset
     if seed is not None:
         cfg["seed"] = int(seed)
     if env_steps is not None:

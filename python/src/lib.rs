@@ -73,10 +73,16 @@ fn method_names() -> Vec<(&'static str, &'static str)> {
         .collect()
 }
 
-/// The full default config of `algo` as TOML (what a run's config.toml holds).
+/// The full default config of `algo` from `preset` (none: the default one)
+/// as TOML (what a run's config.toml holds).
 #[pyfunction]
-fn default_config(algo: &str) -> PyResult<String> {
-    let cfg = imitate::algos::TrainConfig::for_method(algo).map_err(py_err)?;
+#[pyo3(signature = (algo, preset=None))]
+fn default_config(algo: &str, preset: Option<&str>) -> PyResult<String> {
+    let mut sets = vec![("algo".to_string(), toml::Value::String(algo.into()))];
+    if let Some(p) = preset {
+        sets.push(("preset".to_string(), toml::Value::String(p.into())));
+    }
+    let cfg = imitate::algos::TrainConfig::build(None, &sets).map_err(py_err)?;
     toml::to_string_pretty(&cfg).map_err(|e| ImitateError::new_err(e.to_string()))
 }
 

@@ -61,6 +61,19 @@ def test_the_2d_task_through_python_equals_the_cli_with_the_same_seed(tmp_path, 
     assert (run.dir / "config.toml").read_text() == (tmp_path / "cli" / "config.toml").read_text()
 
 
+def test_a_preset_is_the_clis_and_the_run_records_it(tmp_path, cli):
+    run = imitate.train("ess-infogail", "trajectory2d", config=dict(TINY), preset="recommended",
+                        env_steps=960, seed=2, out=tmp_path / "py", progress=False, evaluate=False)
+    text = (run.dir / "config.toml").read_text()
+    assert text.startswith('preset = "recommended"\n') and "obs_norm = true" in text
+    args = [str(cli), "train", "--preset", "recommended", "--env-steps", "960", "--seed", "2",
+            "--no-eval", "--out", str(tmp_path / "cli")]
+    for k, v in TINY.items():
+        args += ["--set", f"{k}={v}"]
+    subprocess.run(args, check=True, capture_output=True)
+    assert _rows(run.dir / "metrics.csv") == _rows(tmp_path / "cli" / "metrics.csv")
+
+
 @pytest.mark.parametrize("obs_norm", [False, True])
 def test_to_torch_gives_the_policys_outputs(tmp_path, obs_norm):
     torch = pytest.importorskip("torch", reason="torch is not installed (optional: pip install 'imitate[torch]')")
@@ -149,6 +162,11 @@ def test_methods_and_default_configs_are_listed():
     assert {"ess-infogail", "gail", "infogail", "triple-gail", "bc"} <= set(m)
     cfg = imitate.default_config("ess-infogail")
     assert cfg["algo"] == "ess-infogail" and cfg["total_env_steps"] == 2_000_000
+    assert cfg["preset"] == "paper" and cfg["obs_norm"] is False
+    rec = imitate.default_config("ess-infogail", preset="recommended")
+    assert rec["preset"] == "recommended" and rec["obs_norm"] is True
+    with pytest.raises(imitate.ImitateError, match="unknown preset"):
+        imitate.default_config("gail", preset="fast")
 
 
 def test_a_vector_env_gives_its_factory_and_its_width(tmp_path, point_mass_demos):

@@ -21,7 +21,11 @@ use common::imitate;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+/// The paper's preset, so that each recording is the method as the paper
+/// runs it; the recommended preset has cases of its own.
 const TINY: &[&str] = &[
+    "--preset",
+    "paper",
     "--env-steps",
     "2880",
     "--seed",
@@ -217,6 +221,18 @@ fn cases() -> Vec<Case> {
             Case { name: a, args }
         })
         .collect();
+    // The recommended preset under the same tiny budget.
+    let recommended = |mut args: Vec<&'static str>| {
+        args.extend_from_slice(&["--preset", "recommended"]);
+        args.extend_from_slice(&TINY[2..]);
+        args.extend_from_slice(DISC);
+        args.extend_from_slice(RIM_EARLY);
+        args
+    };
+    v.push(Case {
+        name: "ess-infogail-recommended",
+        args: recommended(vec!["--algo", "ess-infogail", "--demos", "d.npz"]),
+    });
     if cfg!(feature = "mujoco") {
         let mut args = vec![
             "--algo",
@@ -232,6 +248,17 @@ fn cases() -> Vec<Case> {
         v.push(Case {
             name: "reacher6-ess-infogail",
             args,
+        });
+        v.push(Case {
+            name: "reacher6-ess-infogail-recommended",
+            args: recommended(vec![
+                "--algo",
+                "ess-infogail",
+                "--demos",
+                "r.npz",
+                "--env",
+                "reacher6",
+            ]),
         });
     }
     v

@@ -6,6 +6,7 @@
 //! envs = ["trajectory2d", "reacher6"]
 //! methods = ["gail", "infogail", "ess-infogail"]
 //! seeds = [0, 1, 2]
+//! preset = "recommended"      # the cells' starting settings (default: paper)
 //!
 //! [budget]                    # env steps per env (default: the run default, 2M)
 //! reacher6 = 2000000
@@ -117,6 +118,9 @@ pub struct SweepSpec {
     pub methods: Vec<String>,
     /// Seeds.
     pub seeds: Vec<u64>,
+    /// The settings every cell starts from, under `set` (none: the run
+    /// default, [`crate::algos::Preset::default`]).
+    pub preset: Option<crate::algos::Preset>,
     /// Env steps per env (default: the run default).
     pub budget: BTreeMap<String, usize>,
     /// Config keys for every cell (`"eval.repeats" = 20`).
@@ -298,14 +302,21 @@ impl SweepSpec {
         }
     }
 
-    /// The config assignments of `algo`'s cells in variant `v`: the sweep's,
-    /// the method's, then the variant's.
+    /// The config assignments of `algo`'s cells in variant `v`: the sweep's
+    /// preset, its `set`, the method's, then the variant's.
     fn sets(&self, algo: &str, v: &Variant) -> Vec<(String, Value)> {
-        self.set
-            .iter()
-            .chain(self.per_method.get(algo).into_iter().flatten())
-            .chain(&v.set)
-            .map(|(k, v)| (k.clone(), v.clone()))
+        let preset = self
+            .preset
+            .map(|p| ("preset".to_string(), Value::String(p.name().into())));
+        preset
+            .into_iter()
+            .chain(
+                self.set
+                    .iter()
+                    .chain(self.per_method.get(algo).into_iter().flatten())
+                    .chain(&v.set)
+                    .map(|(k, v)| (k.clone(), v.clone())),
+            )
             .collect()
     }
 

@@ -483,9 +483,83 @@ fn a_run_written_before_a_key_existed_reads_as_it_trained() {
 }
 
 #[test]
+fn a_preset_lies_under_the_file_and_the_flags_and_the_run_records_it() {
+    use imitate::algos::Preset;
+    use toml::Value;
+    let build = |text: &str, sets: &[(&str, Value)]| {
+        let t: toml::Table = toml::from_str(text).unwrap();
+        let sets: Vec<_> = sets
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect();
+        TrainConfig::build(Some(&t), &sets).unwrap()
+    };
+    let s = |v: &str| Value::String(v.into());
+    // The paper's preset is the methods' own defaults, exactly.
+    for m in imitate::algos::METHODS {
+        let algo = format!("algo = \"{}\"\npreset = \"paper\"\n", m.name);
+        assert_eq!(
+            build(&algo, &[]),
+            TrainConfig::for_method(m.name).unwrap(),
+            "{}",
+            m.name
+        );
+    }
+    // Recommended puts each of its settings over the defaults of a method
+    // that has the key, and leaves out those it lacks (GAIL: no skill prior).
+    let rec = build("preset = \"recommended\"\n", &[]);
+    assert_eq!(rec.preset, Preset::Recommended);
+    assert_ne!(rec, TrainConfig::for_method("ess-infogail").unwrap());
+    for (key, v) in Preset::Recommended.settings() {
+        let t = toml::Table::try_from(&rec).unwrap();
+        let got = key.split('.').fold(Value::Table(t), |n, p| n[p].clone());
+        assert_eq!(got, v, "{key}");
+    }
+    let gail = build("algo = \"gail\"\n", &[("preset", s("recommended"))]);
+    assert!(gail.obs_norm && !gail.method.contains_key("learnable_prior"));
+    // The file's value and a flag win over the preset's; a flag's preset over the file's.
+    let c = build("preset = \"recommended\"\nobs_norm = false\n", &[]);
+    assert!(!c.obs_norm && c.method["learnable_prior"].as_bool() == Some(false));
+    let c = build("preset = \"recommended\"\n", &[("preset", s("paper"))]);
+    assert_eq!(c, TrainConfig::for_method("ess-infogail").unwrap());
+    let c = build(
+        "",
+        &[
+            ("preset", s("recommended")),
+            ("obs_norm", Value::Boolean(false)),
+        ],
+    );
+    assert!(!c.obs_norm && c.preset == Preset::Recommended);
+    // No preset anywhere: the default one.
+    assert_eq!(build("", &[]).preset, Preset::default());
+    // An unknown preset is refused, naming the known ones.
+    let t: toml::Table = toml::from_str("preset = \"fast\"\n").unwrap();
+    let e = TrainConfig::build(Some(&t), &[]).unwrap_err().to_string();
+    assert!(e.contains("preset") && e.contains("recommended"), "{e}");
+    // The written config names its preset and reads back as the same run.
+    let text = toml::to_string(&rec).unwrap();
+    assert!(text.starts_with("preset = \"recommended\"\n"), "{text}");
+    assert_eq!(TrainConfig::from_toml(&text, "c.toml").unwrap(), rec);
+}
+
+#[test]
+fn a_run_written_before_presets_existed_reads_as_the_papers() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = imitate::experiment::RunDir::create(dir.path(), false).unwrap();
+    let paper = TrainConfig::for_method("ess-infogail").unwrap();
+    let mut old = toml::Table::try_from(&paper).unwrap();
+    old.remove("preset");
+    // and a key that came with the recommended preset's needs
+    old["method"]["disc"].as_table_mut().unwrap().remove("loss");
+    let text = toml::to_string(&old).unwrap();
+    std::fs::write(dir.path().join("config.toml"), &text).unwrap();
+    assert_eq!(TrainConfig::from_run(&run).unwrap(), paper);
+}
+
+#[test]
 fn a_config_file_trains_the_method_it_names_and_nothing_else() {
     // `algo` alone picks that method's defaults for [method].
-    let c = TrainConfig::from_toml("algo = \"gail\"\n", "c.toml").unwrap();
+    let c = TrainConfig::from_toml("algo = \"gail\"\npreset = \"paper\"\n", "c.toml").unwrap();
     assert_eq!(c, TrainConfig::for_method("gail").unwrap());
     let err = |text: &str| {
         TrainConfig::from_toml(text, "c.toml")

@@ -31,6 +31,12 @@ pub struct Args {
     /// scripted experts and keep it in the run directory as demos.npz).
     #[arg(long)]
     pub demos: Option<PathBuf>,
+    /// The settings to start from, under the config file and the flags:
+    /// `paper` (the default: the paper's protocol, exactly) or `recommended`
+    /// (chosen by measurement to make locomotion imitators walk at the
+    /// paper's budget; docs/results/recommended.md).
+    #[arg(long, value_name = "NAME", value_parser = ["recommended", "paper"])]
+    pub preset: Option<String>,
     /// Full config file (TOML, as written to RUN_DIR/config.toml); flags override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -55,7 +61,7 @@ pub struct Args {
     /// Continue the interrupted run in RUN_DIR from its last resume point
     /// (`checkpoints/resume.safetensors`, written every `resume_every`
     /// iterations); the run ends as it would have without the interruption.
-    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "env_param", "algo", "demos", "config", "set", "env_steps", "seed", "out", "force", "no_eval"])]
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "env_param", "algo", "preset", "demos", "config", "set", "env_steps", "seed", "out", "force", "no_eval"])]
     pub resume: Option<PathBuf>,
 }
 
@@ -78,6 +84,9 @@ pub fn config(a: &Args) -> Result<TrainConfig> {
     let mut sets: Vec<(String, Value)> = Vec::new();
     if let Some(algo) = &a.algo {
         sets.push(("algo".into(), Value::String(algo.clone())));
+    }
+    if let Some(p) = &a.preset {
+        sets.push(("preset".into(), Value::String(p.clone())));
     }
     if let Some(e) = &a.env {
         sets.push(("env".into(), Value::String(e.clone())));

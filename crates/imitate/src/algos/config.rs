@@ -11,8 +11,9 @@ use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
 use super::discriminator::DiscShape;
+use super::preset::Preset;
 use crate::error::{at_least, Error, Result};
-use crate::experiment::overrides::{from_table, merge, set, to_table};
+use crate::experiment::overrides::{from_table, has_key, merge, set, to_table};
 use crate::metrics::{ClassifierConfig, EvalConfig};
 use crate::rl::ppo::PpoConfig;
 
@@ -33,7 +34,9 @@ pub struct DiscConfig {
     pub qc_lr: f32,
     /// Adam weight decay of the `Q^c` head.
     pub qc_weight_decay: f32,
-    /// Weight of the GAN term `mean(BCE_policy, BCE_expert)`.
+    /// The GAN term's loss (configs written before it existed read as `bce`).
+    pub loss: super::losses::GanLoss,
+    /// Weight of the GAN term `mean(loss_policy, loss_expert)`.
     pub gan_coef: f32,
     /// Weight of the gradient penalty `E‖∇_x D‖²` on expert data.
     pub gp_coef: f32,
@@ -82,6 +85,7 @@ impl Default for DiscConfig {
             lr: 5e-3,
             qc_lr: 1e-2,
             qc_weight_decay: 1e-3,
+            loss: Default::default(),
             gan_coef: 20.0,
             gp_coef: 0.1,
             gp_sigma: 0.01,
@@ -133,6 +137,10 @@ impl DiscConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
+    /// The settings the run started from, under the file and the flags
+    /// ([`Preset`]). A run's `config.toml` written before presets existed
+    /// reads as `paper`, what such a run trained with.
+    pub preset: Preset,
     /// Method name (see [`super::METHODS`]); decides what `[method]` holds.
     pub algo: String,
     /// Environment registry name.
@@ -224,7 +232,8 @@ fn default_bc_lr() -> f32 {
 }
 
 impl Default for TrainConfig {
-    /// Ess-InfoGAIL on the 2D task for the paper's 2M env steps.
+    /// Ess-InfoGAIL on the 2D task for the paper's 2M env steps, with the
+    /// paper's settings.
     fn default() -> Self {
         Self::for_method("ess-infogail").expect("the default method is registered")
     }
@@ -269,19 +278,10 @@ fn fill_absent_in_old_run(t: &mut Table) -> Result<()> {
     };
     let defaults = to_table(&TrainConfig::for_method(&algo)?)?;
     for &(key, old) in ABSENT_IN_OLD_RUNS {
-        let parts: Vec<&str> = key.split('.').collect();
-        let has = |mut node: &Table| {
-            for p in &parts[..parts.len() - 1] {
-                match node.get(*p) {
-                    Some(Value::Table(n)) => node = n,
-                    _ => return false,
-                }
-            }
-            node.contains_key(parts[parts.len() - 1])
-        };
-        if !has(&defaults) || has(t) {
+        if !has_key(&defaults, key) || has_key(t, key) {
             continue;
         }
+        let parts: Vec<&str> = key.split('.').collect();
         let mut node = &mut *t;
         for p in &parts[..parts.len() - 1] {
             let slot = node
@@ -299,9 +299,12 @@ fn fill_absent_in_old_run(t: &mut Table) -> Result<()> {
 }
 
 impl TrainConfig {
-    /// The default config of a method by name.
+    /// The default config of a method by name: the paper's settings
+    /// ([`Preset::Paper`]); [`TrainConfig::build`] starts from the preset it
+    /// is given.
     pub fn for_method(algo: &str) -> Result<Self> {
         Ok(TrainConfig {
+            preset: Preset::Paper,
             algo: algo.into(),
             env: "trajectory2d".into(),
             env_params: Default::default(),
@@ -331,11 +334,12 @@ impl TrainConfig {
 
     /// A config from an optional base table (a `--config` file, a run's
     /// `config.toml`) and `key=value` assignments, applied in that order onto
-    /// the defaults of the method they name (`algo` in an assignment wins over
-    /// the file's). Unknown keys and out-of-range values are refused.
+    /// the defaults of the method they name with its preset (`algo` and
+    /// `preset` in an assignment win over the file's; no preset anywhere:
+    /// [`Preset::default`]). Unknown keys and out-of-range values are refused.
     pub fn build(file: Option<&Table>, sets: &[(String, Value)]) -> Result<Self> {
         let mut over = file.cloned().unwrap_or_default();
-        for (k, v) in sets.iter().filter(|(k, _)| k == "algo") {
+        for (k, v) in sets.iter().filter(|(k, _)| k == "algo" || k == "preset") {
             over.insert(k.clone(), v.clone());
         }
         let algo = match over.get("algo") {
@@ -343,7 +347,17 @@ impl TrainConfig {
             Some(Value::String(s)) => s.clone(),
             Some(v) => return Err(Error::config("algo", format!("{v}: must be a string"))),
         };
+        let preset = match over.get("preset") {
+            None => Preset::default(),
+            Some(v) => Preset::from_value(v, "preset")?,
+        };
         let mut t = to_table(&Self::for_method(&algo)?)?;
+        t.insert("preset".into(), Value::String(preset.name().into()));
+        for (k, v) in preset.settings() {
+            if has_key(&t, k) {
+                set(&mut t, k, v)?;
+            }
+        }
         // Optional keys have no default to overlay: they are taken as given.
         for k in ["demos"] {
             if let Some(v) = over.get(k) {
@@ -351,7 +365,10 @@ impl TrainConfig {
             }
         }
         merge(&mut t, &over, "")?;
-        let sets: Vec<_> = sets.iter().filter(|(k, _)| k != "algo").collect();
+        let sets: Vec<_> = sets
+            .iter()
+            .filter(|(k, _)| k != "algo" && k != "preset")
+            .collect();
         if !sets.is_empty() {
             // Checked before the flags so that a bad value of the file is not
             // reported under the name of the first flag.
@@ -381,6 +398,8 @@ impl TrainConfig {
         let (text, path) = run.config_text()?;
         let what = path.display().to_string();
         let mut t: Table = toml::from_str(&text).map_err(|e| Error::format(&what, e.message()))?;
+        t.entry("preset")
+            .or_insert_with(|| Value::String(Preset::Paper.name().into()));
         fill_absent_in_old_run(&mut t)?;
         Self::build(Some(&t), &[]).map_err(|e| Error::format(&what, e.to_string()))
     }

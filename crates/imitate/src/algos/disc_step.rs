@@ -18,9 +18,11 @@ use rand::Rng as _;
 use super::config::{BodyOptimizers, DiscConfig};
 use super::discriminator::{backward_all, Backward, DiscGrads, Discriminator, SplitPass};
 use super::expert_data::ExpertData;
-use super::losses::{rim_loss, RimWeights};
+use super::losses::{rim_loss, GanLoss, RimWeights};
 use super::record::DiscStats;
-use crate::nn::loss::{bce_with_logits, l1, softmax_cross_entropy, weighted_bce_with_logits};
+use crate::nn::loss::{
+    bce_with_logits, l1, mse, softmax_cross_entropy, weighted_bce_with_logits, weighted_mse,
+};
 use crate::nn::{Adam, AdamConfig, Mlp};
 use crate::rl::{LatentSpace, Rollout};
 use crate::rng::{fill_normal, Rng};
@@ -163,26 +165,26 @@ impl DiscStep<'_> {
         }
     }
 
-    /// The GAN term: BCE of policy rows against 0 (weighted by
-    /// `policy_share`, Triple-GAIL's ω) and of expert rows against 1.
+    /// The GAN term: the loss of policy rows against the fake target
+    /// (weighted by `policy_share`, Triple-GAIL's ω) and of expert rows
+    /// against the real one; targets 0 / 1 of `σ(d)` for the cross-entropy,
+    /// −1 / +1 of `d` for the squared error ([`GanLoss`]).
     pub fn gan(&mut self, policy_share: f32) {
         let (b, c) = (self.b, self.cfg);
         let d = &self.pass.d;
-        let zeros = vec![0.0f32; b];
-        let ones = vec![1.0f32; b];
         let w = (!self.pi_weight.is_empty()).then_some(self.pi_weight);
-        let gl = weighted_bce_with_logits(
-            &d[..b],
-            &zeros,
-            w,
-            0.5 * c.gan_coef * policy_share,
-            &mut self.dd[..b],
-        ) + bce_with_logits(
-            &d[b..2 * b],
-            &ones,
-            0.5 * c.gan_coef,
-            &mut self.dd[b..2 * b],
-        );
+        let (scale_pi, scale_ex) = (0.5 * c.gan_coef * policy_share, 0.5 * c.gan_coef);
+        let (dd_pi, dd_ex) = self.dd[..2 * b].split_at_mut(b);
+        let gl = match c.loss {
+            GanLoss::Bce => {
+                weighted_bce_with_logits(&d[..b], &vec![0.0; b], w, scale_pi, dd_pi)
+                    + bce_with_logits(&d[b..2 * b], &vec![1.0; b], scale_ex, dd_ex)
+            }
+            GanLoss::LeastSquares => {
+                weighted_mse(&d[..b], &vec![-1.0; b], w, scale_pi, dd_pi)
+                    + mse(&d[b..2 * b], &vec![1.0; b], scale_ex, dd_ex)
+            }
+        };
         self.stats.gan_loss += 0.5 * gl;
         self.stats.acc_policy += d[..b].iter().filter(|&&v| v < 0.0).count() as f32 / b as f32;
         self.stats.acc_expert += d[b..2 * b].iter().filter(|&&v| v > 0.0).count() as f32 / b as f32;

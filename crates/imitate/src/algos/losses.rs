@@ -24,6 +24,25 @@ pub enum RewardForm {
     LogD,
     /// `d = log D - log(1 - D)`: unbounded both ways (AIRL-style).
     Logit,
+    /// `max(0, 1 − ¼(d − 1)²)`, in [0, 1] and 1 at the expert target `d = 1`
+    /// (AMP's), for a discriminator trained with [`GanLoss::LeastSquares`]:
+    /// unlike the logarithmic forms it does not grow without bound where `D`
+    /// overshoots the expert side, so no single state pays for a whole gait.
+    LeastSquares,
+}
+
+/// The discriminator's loss on its policy and expert rows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum GanLoss {
+    /// Cross-entropy of `σ(d)` against 0 (policy) and 1 (expert): the paper's.
+    #[default]
+    Bce,
+    /// Squared error of `d` against −1 (policy) and +1 (expert) (least-squares
+    /// GAN, as AMP). Why: the cross-entropy's gradient vanishes once `D`
+    /// separates the two sides, where a walker's reward then goes flat; the
+    /// squared error keeps pulling every row towards its target.
+    LeastSquares,
 }
 
 /// `log(1e-4)`: the floor of both logarithmic forms.
@@ -38,6 +57,7 @@ impl RewardForm {
             // log σ(d) = -softplus(-d)
             RewardForm::LogD => (-softplus(-d)).max(LOG_FLOOR),
             RewardForm::Logit => d,
+            RewardForm::LeastSquares => (1.0 - 0.25 * (d - 1.0) * (d - 1.0)).max(0.0),
         }
     }
 }
@@ -258,9 +278,22 @@ mod tests {
             RewardForm::NegLogOneMinusD,
             RewardForm::LogD,
             RewardForm::Logit,
+            RewardForm::LeastSquares,
         ] {
             assert!(f.reward(1.0) > f.reward(-1.0));
         }
+    }
+
+    #[test]
+    fn the_least_squares_reward_peaks_at_the_expert_target_and_floors_at_zero() {
+        let r = |d| RewardForm::LeastSquares.reward(d);
+        assert_eq!(r(1.0), 1.0);
+        // the policy target −1 and anything beyond pay nothing
+        assert_eq!(r(-1.0), 0.0);
+        assert_eq!(r(-5.0), 0.0);
+        assert!((r(0.0) - 0.75).abs() < 1e-6);
+        // an overshoot past the expert side is paid less, not more
+        assert!(r(2.0) < r(1.0) && (r(2.0) - 0.75).abs() < 1e-6);
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! | [`disc_step`] | one discriminator update and the loss terms methods compose |
 //! | [`adversarial`] | the loop: collect → discriminator → rewards → PPO |
 //! | [`run`] | evaluation, `metrics.csv`, checkpoints, summary, around any trainer |
-//! | [`config`], [`record`] | the run's config schema; its per-iteration record and summary |
+//! | [`config`], [`preset`], [`record`] | the run's config schema and its named starting points; its per-iteration record and summary |
 //! | [`learner`], [`expert_data`] | networks and checkpoints; the expert rows of `D` |
 //! | [`discriminator`], [`losses`], [`prior`], [`contrastive`] | shared parts |
 //! | `gail` … `triple_gail`, [`bc`] | one module per method |
@@ -33,6 +33,7 @@ pub mod intention_gan;
 pub mod learner;
 pub mod losses;
 pub mod method;
+pub mod preset;
 pub mod prior;
 pub mod record;
 pub mod run;
@@ -46,8 +47,9 @@ use crate::experiment::overrides::{from_table, to_table};
 pub use config::{DiscConfig, TrainConfig};
 pub use discriminator::{DiscShape, Discriminator};
 pub use learner::Learner;
-pub use losses::{Absorbing, RewardForm, RimWeights};
+pub use losses::{Absorbing, GanLoss, RewardForm, RimWeights};
 pub use method::Method;
+pub use preset::Preset;
 pub use record::{DiscStats, IterRecord, TrainSummary};
 pub use run::{
     check_data, open_resume, resume_inputs, start_run, train, train_from, NewRun, Progress,

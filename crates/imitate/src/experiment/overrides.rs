@@ -39,6 +39,20 @@ fn unknown(path: &str, part: &str, table: &Table) -> Error {
     )
 }
 
+/// Whether the dotted `key` names a value in `root`.
+pub fn has_key(root: &Table, key: &str) -> bool {
+    let mut node = root;
+    let mut parts = key.split('.').peekable();
+    while let Some(p) = parts.next() {
+        match (node.get(p), parts.peek()) {
+            (Some(_), None) => return true,
+            (Some(Value::Table(t)), Some(_)) => node = t,
+            _ => return false,
+        }
+    }
+    false
+}
+
 /// Sets `key` (dotted path) in `root` to `value`; every part of the path must
 /// exist, except below a free-form `*_params` table.
 pub fn set(root: &mut Table, key: &str, value: Value) -> Result<()> {

@@ -156,13 +156,29 @@ pub fn l1(pred: &[f32], target: &[f32], scale: f32, grad: &mut [f32]) -> f32 {
 
 /// Mean squared error.
 pub fn mse(pred: &[f32], target: &[f32], scale: f32, grad: &mut [f32]) -> f32 {
+    weighted_mse(pred, target, None, scale, grad)
+}
+
+/// [`mse`] with a weight per row, `w: [n]` (`None`: all 1): the mean of
+/// `w_i · (p_i − t_i)²`, its gradient times `scale` added to `grad`.
+pub fn weighted_mse(
+    pred: &[f32],
+    target: &[f32],
+    w: Option<&[f32]>,
+    scale: f32,
+    grad: &mut [f32],
+) -> f32 {
     assert!(pred.len() == target.len() && grad.len() == pred.len());
+    if let Some(w) = w {
+        assert_eq!(w.len(), pred.len(), "mse: one weight per row");
+    }
     let n = pred.len().max(1) as f32;
     let mut total = 0.0f64;
-    for ((&p, &t), g) in pred.iter().zip(target).zip(grad.iter_mut()) {
+    for (i, ((&p, &t), g)) in pred.iter().zip(target).zip(grad.iter_mut()).enumerate() {
+        let wi = w.map_or(1.0, |w| w[i]);
         let d = p - t;
-        total += (d * d) as f64;
-        *g += scale * 2.0 * d / n;
+        total += (wi * d * d) as f64;
+        *g += scale * wi * 2.0 * d / n;
     }
     (total / n as f64) as f32
 }
@@ -289,6 +305,14 @@ pub(crate) mod tests {
         let t = [0.5, -1.0, 2.0];
         check(&[0.1, 0.2, 0.3], &|x, g| 2.0 * mse(x, &t, 2.0, g));
         check(&[0.1, 0.2, 0.3], &|x, g| 2.0 * l1(x, &t, 2.0, g));
+        // Weights: a row of weight 2 counts as two rows, one of weight 0 not at all.
+        let w = [2.0, 0.0, 0.5];
+        check(&[0.1, 0.2, 0.3], &|x, g| {
+            1.5 * weighted_mse(x, &t, Some(&w), 1.5, g)
+        });
+        let mut g = vec![0.0; 3];
+        let l = weighted_mse(&[1.5, 7.0, 2.0], &t, Some(&w), 1.0, &mut g);
+        assert!((l - 2.0 / 3.0).abs() < 1e-6 && g[1] == 0.0, "{l} {g:?}");
         let mut g = vec![0.0; 3];
         assert!((l1(&[0.0; 3], &t, 1.0, &mut g) - 3.5 / 3.0).abs() < 1e-6);
     }
