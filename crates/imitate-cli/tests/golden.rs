@@ -221,9 +221,10 @@ fn cases() -> Vec<Case> {
             Case { name: a, args }
         })
         .collect();
-    // The recommended preset under the same tiny budget.
-    let recommended = |mut args: Vec<&'static str>| {
-        args.extend_from_slice(&["--preset", "recommended"]);
+    // Ess-InfoGAIL under a preset, on the demonstrations of `env_args`.
+    let ess = |preset: &'static str, env_args: &[&'static str]| {
+        let mut args = vec!["--algo", "ess-infogail", "--preset", preset];
+        args.extend_from_slice(env_args);
         args.extend_from_slice(&TINY[2..]);
         args.extend_from_slice(DISC);
         args.extend_from_slice(RIM_EARLY);
@@ -231,34 +232,17 @@ fn cases() -> Vec<Case> {
     };
     v.push(Case {
         name: "ess-infogail-recommended",
-        args: recommended(vec!["--algo", "ess-infogail", "--demos", "d.npz"]),
+        args: ess("recommended", &["--demos", "d.npz"]),
     });
     if cfg!(feature = "mujoco") {
-        let mut args = vec![
-            "--algo",
-            "ess-infogail",
-            "--demos",
-            "r.npz",
-            "--env",
-            "reacher6",
-        ];
-        args.extend_from_slice(TINY);
-        args.extend_from_slice(DISC);
-        args.extend_from_slice(RIM_EARLY);
+        let reacher = ["--demos", "r.npz", "--env", "reacher6"];
         v.push(Case {
             name: "reacher6-ess-infogail",
-            args,
+            args: ess("paper", &reacher),
         });
         v.push(Case {
             name: "reacher6-ess-infogail-recommended",
-            args: recommended(vec![
-                "--algo",
-                "ess-infogail",
-                "--demos",
-                "r.npz",
-                "--env",
-                "reacher6",
-            ]),
+            args: ess("recommended", &reacher),
         });
     }
     v
