@@ -33,9 +33,9 @@ pub struct Args {
     pub demos: Option<PathBuf>,
     /// The settings to start from, under the config file and the flags:
     /// `paper` (the default: the paper's protocol, exactly) or `recommended`
-    /// (chosen by measurement to make locomotion imitators walk at the
-    /// paper's budget; docs/results/recommended.md).
-    #[arg(long, value_name = "NAME", value_parser = ["recommended", "paper"])]
+    /// (the settings being chosen by measurement to make locomotion imitators
+    /// walk at the paper's budget; docs/results/recommended.md).
+    #[arg(long, value_name = "NAME", value_parser = ["paper", "recommended"])]
     pub preset: Option<String>,
     /// Full config file (TOML, as written to RUN_DIR/config.toml); flags override it.
     #[arg(long)]

@@ -16,8 +16,8 @@ pub enum Preset {
     /// paper's tables are measured with.
     #[default]
     Paper,
-    /// The settings chosen by measurement to make the imitators of every env
-    /// reach their modes' behaviour at the paper's budget
+    /// The settings being chosen by measurement to make the imitators of
+    /// every env reach their modes' behaviour at the paper's budget
     /// (docs/results/recommended.md). The same on every env; what differs
     /// between envs follows from the env itself.
     Recommended,
