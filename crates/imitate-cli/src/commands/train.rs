@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use imitate::algos::{TrainConfig, METHODS};
+use imitate::algos::{Preset, TrainConfig, METHODS};
 use imitate::data::{build::build_demo_set, DemoConfig, DemoSet};
 use imitate::experiment::RunDir;
 
@@ -35,7 +35,7 @@ pub struct Args {
     /// `paper` (the default: the paper's protocol, exactly) or `recommended`
     /// (the settings being chosen by measurement to make locomotion imitators
     /// walk at the paper's budget; docs/results/recommended.md).
-    #[arg(long, value_name = "NAME", value_parser = ["paper", "recommended"])]
+    #[arg(long, value_name = "NAME", value_parser = clap::builder::PossibleValuesParser::new(Preset::ALL.map(Preset::name)))]
     pub preset: Option<String>,
     /// Full config file (TOML, as written to RUN_DIR/config.toml); flags override it.
     #[arg(long)]

@@ -2,7 +2,8 @@
 //! discriminator settings every adversarial method shares.
 //!
 //! A run's config is read in one way whatever its source: the chosen method's
-//! defaults, overlaid by a file, then by `key=value` assignments, each key
+//! defaults, overlaid by its preset ([`super::preset`]), a file, then by
+//! `key=value` assignments, each key
 //! checked against the schema ([`crate::experiment::overrides`]). The method's
 //! own table (`[method]`) holds exactly the fields of that method's config
 //! struct, so `algo` decides what `[method]` may contain.
